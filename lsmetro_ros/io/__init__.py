@@ -1,0 +1,1 @@
+"""PointCloud2 <-> numpy, message <-> core types, bags, calibration/field/scene files."""

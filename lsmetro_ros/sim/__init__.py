@@ -1,0 +1,1 @@
+"""Seeded, deterministic simulation of the metrology cell (scene and instruments). No rclpy."""

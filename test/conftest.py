@@ -1,0 +1,36 @@
+"""Test set-up: DDS on loopback, a ROS domain of each test worker's own, --runslow."""
+import os
+
+import pytest
+
+# Before anything imports rclpy: keep discovery on loopback and give each xdist worker its
+# own domain (a user-set ROS_DOMAIN_ID is the base), so parallel runs do not see each other.
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+_base = int(os.environ.get('ROS_DOMAIN_ID', '61'))
+_worker = os.environ.get('PYTEST_XDIST_WORKER', 'gw0')
+_index = int(''.join(c for c in _worker if c.isdigit()) or 0)
+os.environ['ROS_DOMAIN_ID'] = str((_base + 1 + _index) % 101)
+
+
+def pytest_addoption(parser):
+    parser.addoption('--runslow', action='store_true', default=False,
+                     help='run the full-size reproductions (marked slow)')
+
+
+def pytest_configure(config):
+    if config.getoption('--runslow'):
+        os.environ['LSMETRO_FULL'] = '1'
+
+
+def pytest_collection_modifyitems(config, items):
+    if config.getoption('--runslow'):
+        return
+    skip = pytest.mark.skip(reason='full-size reproduction: make test-full (reduced form runs)')
+    for item in items:
+        if 'slow' in item.keywords:
+            item.add_marker(skip)
+
+
+def full_size() -> bool:
+    """True under `make test-full`: tests then use the paper-size runs."""
+    return os.environ.get('LSMETRO_FULL') == '1'
