@@ -1,0 +1,153 @@
+"""Shared helpers of the lsmetro_ros nodes: QoS profiles, parameters, sim time, diagnostics.
+
+Small and stable on purpose; every node imports it::
+
+    from lsmetro_ros.nodes import _common as C
+
+    class MyNode(Node):
+        def __init__(self, **kw):
+            super().__init__('my_node', **kw)
+            C.use_sim_time_by_default(self)
+            p = C.declare_params(self, {'rate_hz': 10.0, 'frame_id': 'world'})
+            self.pub = self.create_publisher(PointCloud2, '/x', C.qos_measurements())
+            self.diag = C.Diagnostics(self, 'my_node')
+
+    def main(args=None):
+        rclpy.init(args=args)
+        node = None
+        try:
+            node = MyNode()
+            C.spin_until_shutdown(node)
+        finally:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import rclpy
+from rclpy.exceptions import ParameterUninitializedException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+#: Depth of the measurement topics' queues (reliable, kept for late joiners).
+MEASUREMENT_DEPTH = 1000
+
+
+def qos_measurements(depth: int = MEASUREMENT_DEPTH) -> QoSProfile:
+    """Reliable, transient-local, keep-last ``depth``: no measurement is dropped by DDS while
+    a subscriber keeps up within ``depth`` messages, and a late subscriber gets the backlog.
+
+    A subscriber with this profile needs a transient-local publisher; subscribe with
+    :func:`qos_subscriber` to accept any reliable publisher.
+    """
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(depth),
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def qos_subscriber(depth: int = MEASUREMENT_DEPTH, *, transient_local: bool = False
+                   ) -> QoSProfile:
+    """Reliable keep-last ``depth`` subscriber profile (volatile unless ``transient_local``)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(depth),
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient_local
+                                  else DurabilityPolicy.VOLATILE))
+
+
+def qos_clock(depth: int = 100) -> QoSProfile:
+    """``/clock``: reliable, volatile, keep-last ``depth`` (rclpy's own time source subscribes
+    best-effort depth 1, which is compatible)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(depth),
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def qos_diagnostics() -> QoSProfile:
+    """``/diagnostics``: reliable, volatile, depth 100."""
+    return qos_clock(100)
+
+
+def use_sim_time_by_default(node: Node) -> bool:
+    """Turn ``use_sim_time`` on unless it was set on the command line or in a params file.
+
+    Returns the value in force.
+    """
+    overrides = getattr(node, '_parameter_overrides', {})
+    if 'use_sim_time' not in overrides:
+        node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
+    return bool(node.get_parameter('use_sim_time').value)
+
+
+def declare_params(node: Node, defaults: dict[str, Any]) -> dict[str, Any]:
+    """Declare every parameter with its default (type from the default) and return the values.
+
+    A list default must be non-empty (ROS infers the array type from it); use
+    :class:`rclpy.Parameter.Type` values for empty arrays:
+    ``{'topics': Parameter.Type.STRING_ARRAY}``.
+    """
+    out = {}
+    for name, default in defaults.items():
+        node.declare_parameter(name, default)
+        try:
+            value = node.get_parameter(name).value
+        except ParameterUninitializedException:   # a typed default, not set: empty
+            value = None
+        out[name] = [] if value is None and isinstance(default, Parameter.Type) else value
+    return out
+
+
+class Diagnostics:
+    """Publishes one ``diagnostic_msgs/DiagnosticStatus`` of the node on ``/diagnostics``.
+
+    ``counters`` (name -> int, e.g. ``published``, ``dropped_<reason>``) and ``values`` go
+    into the status' key/values; :meth:`publish` sends it (call it from a timer or tick).
+    """
+
+    OK, WARN, ERROR, STALE = 0, 1, 2, 3
+
+    def __init__(self, node: Node, name: str, *, hardware_id: str = ''):
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.node, self.name, self.hardware_id = node, name, hardware_id
+        self.counters: dict[str, int] = {}
+        self.values: dict[str, Any] = {}
+        self.level, self.message = self.OK, 'starting'
+        self._pub = node.create_publisher(DiagnosticArray, '/diagnostics', qos_diagnostics())
+
+    def count(self, key: str, n: int = 1) -> None:
+        """Add ``n`` to counter ``key``."""
+        self.counters[key] = self.counters.get(key, 0) + int(n)
+
+    def set(self, level: int, message: str) -> None:
+        """Set the level (OK, WARN, ERROR, STALE) and message of the next status."""
+        self.level, self.message = int(level), str(message)
+
+    def publish(self, stamp_ns: int | None = None) -> None:
+        """Publish the current status (stamped with the node clock unless ``stamp_ns``)."""
+        from lsmetro_ros.io.messages import diagnostics_to_msg
+
+        if stamp_ns is None:
+            stamp_ns = self.node.get_clock().now().nanoseconds
+        values = {**{k: v for k, v in sorted(self.values.items())},
+                  **{k: v for k, v in sorted(self.counters.items())}}
+        self._pub.publish(diagnostics_to_msg(
+            [{'name': f'{self.node.get_name()}: {self.name}', 'level': self.level,
+              'message': self.message, 'hardware_id': self.hardware_id, 'values': values}],
+            stamp_ns=max(0, int(stamp_ns))))
+
+
+def spin_until_shutdown(node: Node, executor=None) -> None:
+    """Spin until Ctrl-C / SIGTERM / context shutdown; returns normally in all those cases."""
+    try:
+        if executor is None:
+            rclpy.spin(node)
+        else:
+            executor.add_node(node)
+            executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass

@@ -1,0 +1,151 @@
+"""``recorder``: records topics to a rosbag2 directory with MCAP storage (real CDR bytes).
+
+Subscribes raw (the serialised CDR of each message is written as received) to every topic
+it discovers, or to the listed ones, and closes the bag cleanly on shutdown (Ctrl-C,
+SIGTERM), so that what was received is kept.  The subscription's durability follows the
+publishers' (transient-local publishers give a late recorder their backlog).
+
+Parameters (config/params/recorder.yaml):
+
+* ``output`` (str, ``'bag'``): bag directory to create (must not exist).
+* ``topics`` (str[], all): topics to record; empty records every topic discovered.
+* ``exclude`` (str[], ``['/rosout', '/parameter_events']``): topics never recorded.
+* ``timestamp`` (str, ``'header'``): bag timestamp of a message: ``'header'`` uses its
+  ``header.stamp`` (``/clock``: its clock value), falling back to the receive time for
+  headerless types; ``'receive'`` always uses the receive time (node clock, sim time).
+* ``depth`` (int, 1000): subscription queue depth.
+* ``discovery_period`` (float, 0.5 s wall): how often new topics are looked for.
+"""
+from __future__ import annotations
+
+import struct
+
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy
+
+from lsmetro_ros.io.messages import message_class
+from lsmetro_ros.nodes import _common as C
+
+_NS = 1_000_000_000
+
+
+class RecorderNode(Node):
+    """Raw subscriptions -> :class:`lsmetro_ros.io.bag.BagWriter`."""
+
+    def __init__(self, **kwargs):
+        super().__init__('recorder', **kwargs)
+        from lsmetro_ros.io.bag import BagWriter, typestore
+
+        C.use_sim_time_by_default(self)
+        p = C.declare_params(self, {
+            'output': 'bag', 'topics': Parameter.Type.STRING_ARRAY,
+            'exclude': ['/rosout', '/parameter_events'], 'timestamp': 'header',
+            'depth': 1000, 'discovery_period': 0.5,
+        })
+        if p['timestamp'] not in ('header', 'receive'):
+            raise ValueError(f"recorder: timestamp must be 'header' or 'receive', "
+                             f"got {p['timestamp']!r}")
+        self.wanted = set(p['topics'] or [])
+        self.exclude = set(p['exclude'] or [])
+        self.use_header = p['timestamp'] == 'header'
+        self.depth = int(p['depth'])
+        self._ts = typestore()
+        self.writer = BagWriter(p['output']).open()
+        self.output = self.writer.path
+        self._subs: dict[str, object] = {}
+        self._stamped: dict[str, bool] = {}
+        self.diag = C.Diagnostics(self, 'recorder')
+        self.diag.values['output'] = str(self.output)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(float(p['discovery_period']), self.discover, clock=steady)
+        self.create_timer(1.0, self._publish_diag, clock=steady)
+        self.discover()
+        self.get_logger().info(f'recording to {self.output}')
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written so far, per topic."""
+        return dict(self.writer.counts)
+
+    def discover(self) -> None:
+        """Subscribe to the topics that appeared since the last call."""
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subs or topic in self.exclude:
+                continue
+            if self.wanted and topic not in self.wanted:
+                continue
+            msgtype = types[0]
+            if msgtype not in self._ts.fielddefs:
+                self.diag.count('skipped_unknown_type')
+                self.get_logger().warning(f'{topic}: type {msgtype} unknown, not recorded')
+                self._subs[topic] = None
+                continue
+            pubs = self.get_publishers_info_by_topic(topic)
+            if not pubs:
+                continue
+            transient = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                            for i in pubs)
+            self.writer.add_topic(topic, msgtype)
+            self._stamped[topic] = self.use_header and _starts_with_stamp(self._ts, msgtype)
+            self._subs[topic] = self.create_subscription(
+                message_class(msgtype), topic, self._callback(topic),
+                C.qos_subscriber(self.depth, transient_local=transient), raw=True)
+            self.get_logger().info(f'recording {topic} [{msgtype}]')
+
+    def _callback(self, topic: str):
+        stamped = self._stamped[topic]
+
+        def cb(data: bytes) -> None:
+            if stamped and len(data) >= 12:
+                fmt = '<iI' if data[1] == 1 else '>iI'   # CDR_LE / CDR_BE encapsulation
+                sec, nsec = struct.unpack_from(fmt, data, 4)
+                t_ns = sec * _NS + nsec
+            else:
+                t_ns = self.get_clock().now().nanoseconds
+            self.writer.write_raw(topic, t_ns, data)
+
+        return cb
+
+    def _publish_diag(self) -> None:
+        self.diag.values.update({f'count {t}': n for t, n in self.writer.counts.items()})
+        self.diag.set(C.Diagnostics.OK, f'{sum(self.writer.counts.values())} messages')
+        self.diag.publish()
+
+    def close(self) -> None:
+        """Close the bag (summary + metadata.yaml); idempotent."""
+        self.writer.close()
+
+    def destroy_node(self):
+        self.close()
+        return super().destroy_node()
+
+
+def _starts_with_stamp(ts, msgtype: str) -> bool:
+    """True when the CDR of ``msgtype`` starts with a Header or a Time (sec, nanosec)."""
+    fields = ts.fielddefs[msgtype][1]
+    if not fields:
+        return False
+    node_kind, ref = fields[0][1]
+    return int(node_kind) == 2 and ref in ('std_msgs/msg/Header', 'builtin_interfaces/msg/Time')
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = RecorderNode()
+        C.spin_until_shutdown(node)
+    finally:
+        if node is not None:
+            node.close()
+            n = sum(node.counts.values())
+            print(f'recorder: wrote {n} messages to {node.output}', flush=True)
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
