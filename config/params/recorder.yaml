@@ -1,0 +1,10 @@
+# recorder: records topics to a rosbag2 directory with MCAP storage (raw CDR bytes).
+/**:
+  ros__parameters:
+    use_sim_time: true
+    output: bag                 # bag directory to create (must not exist)
+    # topics: ['/clock']        # topics to record; unset or empty = every topic discovered
+    exclude: ['/rosout', '/parameter_events']
+    timestamp: header           # 'header' (header.stamp / clock value) or 'receive'
+    depth: 1000                 # subscription queue depth (messages)
+    discovery_period: 0.5       # s (wall), how often new topics are looked for
