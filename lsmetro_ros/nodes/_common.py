@@ -151,3 +151,113 @@ def spin_until_shutdown(node: Node, executor=None) -> None:
             executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+
+
+# --- simulated instruments ----------------------------------------------------------------
+
+_CELLS: dict = {}
+
+
+def sim_cell(scenario: str, seed: int):
+    """The seeded ``sim.cell.Cell`` of ``scenario`` (built once per process and shared, so
+    that composed nodes see one cell)."""
+    key = (str(scenario), int(seed))
+    if key not in _CELLS:
+        from lsmetro_ros.sim.cell import Cell
+        from lsmetro_ros.sim.scenario import load_scenario
+
+        _CELLS[key] = Cell(load_scenario(scenario), seed=int(seed))
+    return _CELLS[key]
+
+
+class SimInstrumentNode(Node):
+    """Base of the simulated instrument nodes: publishes ``cell.events(instrument=...)``.
+
+    Each event ``(t_ns, topic, payload)`` is published once ``/clock`` reaches ``t_ns``, with
+    ``header.stamp = t_ns``; the same seed gives the same messages whatever DDS timing does.
+    Common parameters: ``scenario`` (str), ``seed`` (int), ``end_time`` (float s, 0 = whole
+    plan: later events are not published), ``depth`` (int, queue depth),
+    ``diagnostics_period`` (float, sim s).  Subclasses set ``instrument`` and may add
+    parameters (``extra_params``) and override :meth:`transform` (e.g. decimation).
+    """
+
+    instrument = ''
+    extra_params: dict[str, Any] = {}
+
+    def __init__(self, node_name: str, *, cell=None, **kwargs):
+        super().__init__(node_name, **kwargs)
+        from rosgraph_msgs.msg import Clock as ClockMsg
+
+        from lsmetro_ros.io import messages as M
+
+        self._M = M
+        use_sim_time_by_default(self)
+        self.params = declare_params(self, {
+            'scenario': 'rlshs-field', 'seed': 0, 'end_time': 0.0, 'depth': MEASUREMENT_DEPTH,
+            'diagnostics_period': 1.0, **self.extra_params})
+        self.cell = cell if cell is not None else sim_cell(self.params['scenario'],
+                                                           self.params['seed'])
+        end_ns = int(round(self.params['end_time'] * 1e9)) if self.params['end_time'] > 0 \
+            else None
+        self.events = [(int(t), topic, payload) for t, topic, payload
+                       in self.cell.events(instrument=self.instrument)
+                       if end_ns is None or t <= end_ns]
+        self.msgtypes: dict[str, str] = {}
+        for _, topic, payload in self.events:
+            if topic not in self.msgtypes:
+                self.msgtypes[topic] = M.infer_msgtype(topic, payload)
+        self.pubs = {topic: self.create_publisher(M.message_class(t), topic,
+                                                  qos_measurements(self.params['depth']))
+                     for topic, t in self.msgtypes.items()}
+        self.next_event = 0
+        self.diag = Diagnostics(self, f'simulated {self.instrument}')
+        self.diag.values.update({'scenario': self.params['scenario'],
+                                 'seed': self.params['seed'], 'events': len(self.events)})
+        self._diag_period_ns = int(self.params['diagnostics_period'] * 1e9)
+        self._next_diag_ns = 0
+        self.create_subscription(ClockMsg, '/clock', self._on_clock, qos_clock(1000))
+        self.get_logger().info(f'{len(self.events)} events on {sorted(self.pubs)}')
+
+    def expected_counts(self) -> dict[str, int]:
+        """Messages per topic this node publishes in all."""
+        out: dict[str, int] = {}
+        for _, topic, _ in self.events:
+            out[topic] = out.get(topic, 0) + 1
+        return out
+
+    @property
+    def last_event_ns(self) -> int:
+        """Stamp of the last event (0 without events)."""
+        return self.events[-1][0] if self.events else 0
+
+    def transform(self, topic: str, payload):
+        """Hook: the payload actually published (default: unchanged)."""
+        return payload
+
+    def _on_clock(self, msg) -> None:
+        now_ns = self._M.stamp_to_ns(msg.clock)
+        while self.next_event < len(self.events) and self.events[self.next_event][0] <= now_ns:
+            t_ns, topic, payload = self.events[self.next_event]
+            out = self._M.payload_to_msg(self.msgtypes[topic], self.transform(topic, payload),
+                                         stamp_ns=t_ns)
+            self.pubs[topic].publish(out)
+            self.diag.count('published')
+            self.next_event += 1
+        if self._diag_period_ns > 0 and now_ns >= self._next_diag_ns:
+            self._next_diag_ns = (now_ns // self._diag_period_ns + 1) * self._diag_period_ns
+            left = len(self.events) - self.next_event
+            self.diag.set(Diagnostics.OK, f'{left} events to come' if left else 'plan done')
+            self.diag.publish(stamp_ns=now_ns)
+
+
+def run_node(node_cls, args=None) -> None:
+    """``main`` of a node: init, construct, spin until shutdown, destroy, shutdown."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_cls()
+        spin_until_shutdown(node)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

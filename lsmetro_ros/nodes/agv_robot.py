@@ -1,0 +1,38 @@
+"""``agv_robot``: the simulated AGV and robot of a scenario, on sim time.
+
+Publishes ``/agv/odom`` (nav_msgs/Odometry, ``world`` -> ``agv``, the AGV's own
+centimetre-class odometry), ``/robot/flange_pose`` (geometry_msgs/PoseWithCovarianceStamped,
+frame ``agv``: the robot's own T_agv_flange, 0.3 mm absolute) and ``/robot/moving``
+(std_msgs/Bool), plus the ``/sim/truth/...`` poses of the plan.
+
+Each event of ``Cell(scenario, seed).events(instrument='agv_robot')`` is published when
+``/clock`` passes its stamp (``header.stamp`` = the event time).  Parameters
+(config/params/agv_robot.yaml):
+
+* ``scenario`` (str, ``'rlshs-field'``): built-in scenario name or YAML path.
+* ``seed`` (int, 0): simulation seed (same seed, same measured values).
+* ``end_time`` (float, 0.0 s): publish only events up to this sim time; 0 = the whole plan.
+* ``depth`` (int, 1000): publisher queue depth (reliable, transient-local).
+* ``diagnostics_period`` (float, 1.0 s sim): period of the ``/diagnostics`` status.
+* ``use_sim_time`` (bool, true).
+"""
+from __future__ import annotations
+
+from lsmetro_ros.nodes import _common as C
+
+
+class AgvRobotNode(C.SimInstrumentNode):
+    """Publishes the AGV and robot events of the cell."""
+
+    instrument = 'agv_robot'
+
+    def __init__(self, *, cell=None, **kwargs):
+        super().__init__('agv_robot', cell=cell, **kwargs)
+
+
+def main(args=None) -> None:
+    C.run_node(AgvRobotNode, args)
+
+
+if __name__ == '__main__':
+    main()
