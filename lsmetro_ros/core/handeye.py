@@ -1,0 +1,274 @@
+"""Hand-eye calibration: ``A_j X = B_j`` and ``A_j X = Y B_j`` (iGPS paper eq. 1-3, 9, 12).
+
+* :func:`solve_axb` -- X from pose pairs ``A_j X = B_j`` (each pair gives X; weighted mean on
+  SE(3) with covariance).  The point form of eq. 1-2/9 is a registration
+  (``core.registration.weighted_rigid``).
+* :func:`shah_axyb` -- Shah's closed form (2013) for ``A_j X = Y B_j``: the rotations from
+  the null vector of the Kronecker system ``(I (x) R_A) vec R_X - (R_B^T (x) I) vec R_Y = 0``,
+  then the translations by linear least squares.
+* :func:`refine_axyb` -- the joint weighted refinement of X and Y on SE(3) x SE(3): residual
+  ``r_j = boxminus(A_j X B_j^-1, Y)`` weighted by its covariance propagated from those of
+  A_j and B_j; Gauss-Newton with analytic Jacobians; 12x12 covariance of (X, Y).
+* :func:`solve_axyb` -- both, with the observability gate: fewer than 3 pairs, or relative
+  rotations about one axis only (X and Y then not determined), raise DegenerateError.
+
+Poses are 4x4 arrays (N, 4, 4); covariances 6x6 (REP 103 order, parent-frame perturbation,
+see core/se3.py).  In the iGPS set-up (eq. 3): ``A_j = T_igps_ics(j)`` (i5IS sensor frame),
+``X = T_ics_scanner``, ``Y = T_igps_board`` and ``B_j = T_board_scanner(j)`` (the inverse of
+the board frame seen by the scanner): ``T_igps_ics T_ics_scanner = T_igps_board T_board_scanner``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lsmetro_ros.core.se3 import (
+    _compose_jacobians,
+    boxminus,
+    boxplus,
+    invert,
+    invert_covariance,
+    log_so3,
+    make_transform,
+    skew,
+)
+from lsmetro_ros.errors import DegenerateError, InputError
+
+__all__ = ['HandEye', 'solve_axb', 'shah_axyb', 'refine_axyb', 'solve_axyb', 'so3_left_jac_inv',
+           'axyb_residual_jacobians']
+
+
+@dataclass
+class HandEye:
+    """Result of a hand-eye solve.
+
+    X, Y : (4, 4) (Y is None for AX=B).
+    cov : (6, 6) of X or (12, 12) of (X, Y) (REP 103 blocks, parent-frame perturbations).
+    chi2, dof, variance_factor : weighted residual statistics (nan without covariances).
+    condition : the gate's measure (ratio of the largest to the second-smallest singular
+        value of Shah's rotation system; large = rotations nearly about one axis).
+    residuals : (N, 6) per pair, [m, rad].
+    """
+
+    X: np.ndarray
+    Y: np.ndarray | None
+    cov: np.ndarray
+    chi2: float
+    dof: int
+    variance_factor: float
+    condition: float
+    residuals: np.ndarray
+    iterations: int = 0
+
+
+def _poses(A, name):
+    A = np.asarray(A, dtype=np.float64)
+    if A.ndim != 3 or A.shape[1:] != (4, 4):
+        raise InputError(name, 'an (N, 4, 4) array of poses', A.shape)
+    if not np.all(np.isfinite(A)):
+        raise InputError(name, 'finite values', 'NaN or infinity')
+    return A
+
+
+def _covs(C, n, name):
+    if C is None:
+        return None
+    C = np.asarray(C, dtype=np.float64)
+    if C.shape == (6, 6):
+        C = np.broadcast_to(C, (n, 6, 6)).copy()
+    if C.shape != (n, 6, 6):
+        raise InputError(name, f'a (6, 6) or ({n}, 6, 6) covariance', C.shape)
+    return C
+
+
+def so3_left_jac_inv(phi) -> np.ndarray:
+    """Inverse left Jacobian of SO(3): ``log(exp(d) exp(phi)) ~ phi + Jl^-1(phi) d``."""
+    phi = np.asarray(phi, dtype=np.float64).reshape(3)
+    th = np.linalg.norm(phi)
+    K = skew(phi)
+    if th < 1e-6:
+        return np.eye(3) - 0.5 * K + K @ K / 12.0
+    c = 1.0 / th ** 2 - (1 + np.cos(th)) / (2 * th * np.sin(th))
+    return np.eye(3) - 0.5 * K + c * K @ K
+
+
+def _boxminus_jacobians(Z, Y):
+    """d boxminus(Z, Y) / d(delta_Z) and / d(delta_Y) (6x6 each)."""
+    phi = log_so3(Z[:3, :3] @ Y[:3, :3].T)
+    Jz = np.eye(6)
+    Jz[3:, 3:] = so3_left_jac_inv(phi)
+    Jy = -np.eye(6)
+    Jy[3:, 3:] = -so3_left_jac_inv(-phi)  # right Jacobian inverse
+    return Jz, Jy
+
+
+def axyb_residual_jacobians(A, X, B, Y):
+    """Residual ``r = boxminus(A X B^-1, Y)`` (6,) and its Jacobians w.r.t. the
+    perturbations of X, Y, A and B (6x6 each)."""
+    Binv = invert(B)
+    AX = A @ X
+    Z = AX @ Binv
+    r = boxminus(Z, Y)
+    Jz, Jy = _boxminus_jacobians(Z, Y)
+    J1_AX, J2_Binv = _compose_jacobians(AX, Binv)   # Z = AX * Binv
+    J1_A, J2_X = _compose_jacobians(A, X)           # AX = A * X
+    # d Binv / d delta_B  (invert_covariance's Jacobian)
+    R, t = B[:3, :3], B[:3, 3]
+    Jinv = np.zeros((6, 6))
+    Jinv[:3, :3] = -R.T
+    Jinv[:3, 3:] = -R.T @ skew(t)
+    Jinv[3:, 3:] = -R.T
+    JX = Jz @ J1_AX @ J2_X
+    JA = Jz @ J1_AX @ J1_A
+    JB = Jz @ J2_Binv @ Jinv
+    return r, JX, Jy, JA, JB
+
+
+def solve_axb(A, B, *, cov_A=None, cov_B=None) -> HandEye:
+    """X from ``A_j X = B_j`` (N pairs): the weighted mean of ``X_j = A_j^-1 B_j`` on SE(3)."""
+    A, B = _poses(A, 'A'), _poses(B, 'B')
+    n = A.shape[0]
+    if B.shape[0] != n:
+        raise InputError('B', f'{n} poses like A', B.shape[0])
+    if n < 1:
+        raise DegenerateError('AX=B needs at least 1 pose pair')
+    cA, cB = _covs(cov_A, n, 'cov_A'), _covs(cov_B, n, 'cov_B')
+    Xs, Cs = [], []
+    for j in range(n):
+        Ainv, cAinv = invert_covariance(A[j], cA[j] if cA is not None else np.zeros((6, 6)))
+        Xj = Ainv @ B[j]
+        J1, J2 = _compose_jacobians(Ainv, B[j])
+        C = J1 @ cAinv @ J1.T + (J2 @ cB[j] @ J2.T if cB is not None else 0)
+        Xs.append(Xj)
+        Cs.append(C + np.eye(6) * 1e-30)
+    X = Xs[0].copy()
+    weighted = cA is not None or cB is not None
+    for _ in range(20):
+        H = np.zeros((6, 6))
+        g = np.zeros(6)
+        for Xj, C in zip(Xs, Cs, strict=True):
+            W = np.linalg.inv(C) if weighted else np.eye(6)
+            H += W
+            g += W @ boxminus(Xj, X)
+        d = np.linalg.solve(H, g)
+        X = boxplus(X, d)
+        if np.linalg.norm(d) < 1e-14:
+            break
+    res = np.array([boxminus(Xj, X) for Xj in Xs])
+    if weighted:
+        cov = np.linalg.inv(H)
+        chi2 = float(sum(r @ np.linalg.solve(C, r) for r, C in zip(res, Cs, strict=True)))
+    else:
+        s0 = float(np.sum(res ** 2)) / max(6 * (n - 1), 1)
+        cov = np.linalg.inv(H) * s0
+        chi2 = float('nan')
+    dof = 6 * (n - 1)
+    return HandEye(X=X, Y=None, cov=cov, chi2=chi2, dof=dof,
+                   variance_factor=chi2 / dof if dof > 0 else float('nan'),
+                   condition=1.0, residuals=res)
+
+
+def shah_axyb(A, B, *, max_condition: float = 1e6):
+    """Shah's closed-form ``(X, Y, condition)`` for ``A_j X = Y B_j``.
+
+    Raises DegenerateError for fewer than 3 pairs or rotations sharing one axis (the
+    Kronecker system then has a null space of dimension > 1: condition > max_condition).
+    """
+    A, B = _poses(A, 'A'), _poses(B, 'B')
+    n = A.shape[0]
+    if B.shape[0] != n:
+        raise InputError('B', f'{n} poses like A', B.shape[0])
+    if n < 3:
+        raise DegenerateError(f'AX=YB needs at least 3 pose pairs, got {n} (too few poses)')
+    I3 = np.eye(3)
+    K = np.concatenate([np.hstack([np.kron(I3, A[j, :3, :3]), -np.kron(B[j, :3, :3].T, I3)])
+                        for j in range(n)])
+    _, s, Vt = np.linalg.svd(K)
+    cond = float(s[0] / max(s[-2], 1e-300))
+    if cond > max_condition:
+        raise DegenerateError(f'AX=YB unobservable: the rotations share one axis '
+                              f'(condition {cond:.3g} > {max_condition:.3g}); vary the '
+                              f'orientation about at least two axes')
+    v = Vt[-1]
+    Rx = v[:9].reshape(3, 3, order='F')
+    Ry = v[9:].reshape(3, 3, order='F')
+    dx = np.linalg.det(Rx)
+    alpha = np.sign(dx) / abs(dx) ** (1.0 / 3.0)
+    Rx, Ry = alpha * Rx, alpha * Ry
+
+    def proj(M):
+        U, _, Wt = np.linalg.svd(M)
+        D = np.diag([1, 1, np.sign(np.linalg.det(U @ Wt))])
+        return U @ D @ Wt
+
+    Rx, Ry = proj(Rx), proj(Ry)
+    M = np.concatenate([np.hstack([A[j, :3, :3], -I3]) for j in range(n)])
+    rhs = np.concatenate([Ry @ B[j, :3, 3] - A[j, :3, 3] for j in range(n)])
+    t = np.linalg.lstsq(M, rhs, rcond=None)[0]
+    return make_transform(Rx, t[:3]), make_transform(Ry, t[3:]), cond
+
+
+def refine_axyb(A, B, X0, Y0, *, cov_A=None, cov_B=None, max_iter: int = 30,
+                tol: float = 1e-13, max_condition: float = 1e12, condition: float = 1.0):
+    """Joint weighted Gauss-Newton refinement of (X, Y) on SE(3) x SE(3).
+
+    cov_A, cov_B : (N, 6, 6) or (6, 6) pose covariances; both None = unit weights (then the
+    covariance is scaled by the a-posteriori variance factor).
+    """
+    A, B = _poses(A, 'A'), _poses(B, 'B')
+    n = A.shape[0]
+    cA, cB = _covs(cov_A, n, 'cov_A'), _covs(cov_B, n, 'cov_B')
+    weighted = cA is not None or cB is not None
+    X, Y = np.array(X0, dtype=np.float64), np.array(Y0, dtype=np.float64)
+    it = 0
+    for it in range(1, max_iter + 1):  # noqa: B007 (reported)
+        H, g, _, _ = _axyb_normal(A, B, X, Y, cA, cB, weighted)
+        d = -np.linalg.solve(H, g)
+        X, Y = boxplus(X, d[:6]), boxplus(Y, d[6:])
+        if np.linalg.norm(d) < tol:
+            break
+    H, g, chi2, res = _axyb_normal(A, B, X, Y, cA, cB, weighted)
+    ext = max(np.linalg.norm(X[:3, 3]), np.linalg.norm(Y[:3, 3]), 1e-3)
+    S = np.diag([1, 1, 1, 1 / ext, 1 / ext, 1 / ext] * 2)
+    ev = np.linalg.eigvalsh(S @ H @ S)
+    if ev[-1] / max(ev[0], 1e-300) > max_condition:
+        raise DegenerateError(f'AX=YB poorly determined: condition '
+                              f'{ev[-1] / max(ev[0], 1e-300):.3g} > {max_condition:.3g}')
+    dof = 6 * n - 12
+    cov = np.linalg.inv(H)
+    if not weighted:
+        cov = cov * chi2 / max(dof, 1)
+    return HandEye(X=X, Y=Y, cov=0.5 * (cov + cov.T), chi2=chi2 if weighted else float('nan'),
+                   dof=dof, variance_factor=chi2 / dof if weighted and dof > 0 else float('nan'),
+                   condition=condition, residuals=res, iterations=it)
+
+
+def _axyb_normal(A, B, X, Y, cA, cB, weighted):
+    H = np.zeros((12, 12))
+    g = np.zeros(12)
+    chi2 = 0.0
+    res = []
+    for j in range(A.shape[0]):
+        r, JX, JY, JA, JB = axyb_residual_jacobians(A[j], X, B[j], Y)
+        if weighted:
+            C = np.zeros((6, 6))
+            if cA is not None:
+                C += JA @ cA[j] @ JA.T
+            if cB is not None:
+                C += JB @ cB[j] @ JB.T
+            W = np.linalg.inv(C + np.eye(6) * 1e-30)
+        else:
+            W = np.eye(6)
+        J = np.hstack([JX, JY])
+        H += J.T @ W @ J
+        g += J.T @ W @ r
+        chi2 += float(r @ W @ r)
+        res.append(r)
+    return H, g, chi2, np.array(res)
+
+
+def solve_axyb(A, B, *, cov_A=None, cov_B=None, max_condition: float = 1e6) -> HandEye:
+    """``A_j X = Y B_j``: Shah's closed form, then the joint weighted refinement."""
+    X0, Y0, cond = shah_axyb(A, B, max_condition=max_condition)
+    return refine_axyb(A, B, X0, Y0, cov_A=cov_A, cov_B=cov_B, condition=cond)
