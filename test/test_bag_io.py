@@ -91,7 +91,7 @@ def test_payload_forms_round_trip():
         (M.ODOMETRY, {'frame_id': 'world', 'child_frame_id': 'agv', 'T': T,
                       'covariance': np.eye(6) * 1e-4, 'twist': np.arange(6.0)}),
         (M.STRING, {'scan_id': 3, 'stamp_ns': 10, 'viewpoint': [1, 2]}),
-        (M.BOOL, True),
+        (M.BOOL, {'data': True}),
         (M.CLOCK, 1_000_000_007),
     ]
     for msgtype, payload in cases:
@@ -106,6 +106,25 @@ def test_payload_forms_round_trip():
             assert back == payload
     with pytest.raises(InputError, match='msgtype'):
         M.payload_to_msg('std_msgs/msg/Nope', 1, stamp_ns=0)
+
+
+def test_cloud_payload_forms():
+    rng = np.random.default_rng(6)
+    a = _measurement_cloud(6, rng)
+    columns = {name: a[name].copy() for name in a.dtype.names}
+    for payload in ({'frame_id': 'tracker_3', 'cloud': a}, {'frame_id': 'tracker_3', 'points': a},
+                    {'frame_id': 'tracker_3', 'scan_id': 4, **columns}):
+        assert M.infer_msgtype('/sim/truth/x', payload) == M.POINTCLOUD2
+        msg = M.payload_to_msg(M.POINTCLOUD2, payload, stamp_ns=1)
+        back = M.payload_from_msg(M.POINTCLOUD2, msg)
+        assert back['frame_id'] == 'tracker_3'
+        for name in a.dtype.names:
+            np.testing.assert_array_equal(back[name], a[name])
+            np.testing.assert_array_equal(back['cloud'][name], a[name])
+    with pytest.raises(InputError, match='rows'):
+        M.cloud_of_payload({'x': np.zeros(3), 'y': np.zeros(3), 'z': np.zeros(2)})
+    with pytest.raises(InputError, match='columns x, y, z'):
+        M.cloud_of_payload({'frame_id': 'a', 'x': np.zeros(3)})
 
 
 def _write_sample_bag(path, rng):
@@ -164,6 +183,7 @@ def test_read_messages_and_payloads(tmp_path):
     payloads = [p for p in B.read_payloads(bag_dir) if p[1] == '/tracker/ics_pose']
     t_ns, _, pl = payloads[1]
     assert t_ns == 5_000_000 and pl['frame_id'] == 'tracker_1'
+    assert pl['child_frame_id'] == 'ics'
     np.testing.assert_array_equal(pl['covariance'], np.eye(6) * 5)
 
 

@@ -1,4 +1,4 @@
-# laser_tracker: simulated instrument, publishes Cell(scenario, seed).events(instrument='laser_tracker').
+# laser_tracker: simulated instrument, publishes Cell(scenario, seed).events(instrument='tracker').
 /**:
   ros__parameters:
     use_sim_time: true

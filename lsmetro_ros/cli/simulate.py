@@ -31,7 +31,7 @@ from lsmetro_ros.errors import InputError, LsmetroError
 INSTRUMENTS = ('laser_tracker', 'igps', 'scanner', 'agv_robot')
 
 #: ``--golden``: a short plan and thin clouds, so that a bag stays well under 2 MB.
-GOLDEN = {'end_time': 60.0, 'max_points': 400, 'clock_period': 0.1}
+GOLDEN = {'end_time': 60.0, 'max_points': 400, 'clock_period': 0.1, 'grid_spacing': None}
 
 
 class SimulationError(LsmetroError):
@@ -49,11 +49,13 @@ def register(sub) -> None:
     p.add_argument('--end-time', type=float, default=None, metavar='S',
                    help='simulate only the plan up to S seconds of sim time')
     p.add_argument('--max-points', type=int, default=None, metavar='N',
-                   help='at most N points per scanner cloud (decimated)')
+                   help="at most N points per scanner cloud (the sim scanner's cap)")
+    p.add_argument('--grid-spacing', type=float, default=None, metavar='M',
+                   help="the sim scanner's XY grid spacing in m (coarser: smaller clouds)")
     p.add_argument('--decimate', type=int, default=1, metavar='K',
                    help='keep every K-th scanner point (default 1)')
     p.add_argument('--clock-period', type=float, default=None, metavar='S',
-                   help='sim time between /clock ticks (default 0.01 s)')
+                   help='sim time between /clock ticks (default 0.1 s; events keep their exact stamps)')
     p.add_argument('--golden', action='store_true',
                    help=f'small golden bag: --end-time {GOLDEN["end_time"]:g} --max-points '
                         f'{GOLDEN["max_points"]} --clock-period {GOLDEN["clock_period"]:g} '
@@ -67,7 +69,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     opts = dict(end_time=args.end_time, max_points=args.max_points,
-                clock_period=args.clock_period)
+                clock_period=args.clock_period, grid_spacing=args.grid_spacing)
     if args.golden:
         opts = {k: (GOLDEN[k] if v is None else v) for k, v in opts.items()}
     result = simulate(args.scenario, args.out, seed=args.seed, rate=args.rate,
@@ -98,8 +100,9 @@ def prepare_out(out, *, force: bool) -> Path:
 
 def simulate(scenario: str, out, *, seed: int = 0, rate: float = 50.0,
              end_time: float | None = None, max_points: int | None = None, decimate: int = 1,
-             clock_period: float | None = None, force: bool = False, timeout_s: float = 120.0,
-             progress: bool = True, cell=None) -> dict[str, Any]:
+             grid_spacing: float | None = None, clock_period: float | None = None,
+             force: bool = False, timeout_s: float = 120.0, progress: bool = True,
+             cell=None) -> dict[str, Any]:
     """Run the composed graph and write the bag and its truth files; returns a summary dict
     (``bag``, ``messages``, ``counts``, ``sim_duration_s``, ``wall_s``, ``speedup``)."""
     from lsmetro_ros.nodes import _common as C
@@ -109,19 +112,20 @@ def simulate(scenario: str, out, *, seed: int = 0, rate: float = 50.0,
     out = prepare_out(out, force=force)
     t_build = time.monotonic()
     if cell is None:
-        cell = C.sim_cell(scenario, seed)
+        cell = C.sim_cell(scenario, seed, max_points=max_points or None,
+                          grid_spacing_m=grid_spacing or None)
     log = _Progress(progress)
     log(f'simulate: scenario {scenario}, seed {seed}, cell built in '
         f'{time.monotonic() - t_build:.1f} s')
     summary = _run_graph(cell, out, scenario=scenario, seed=seed, rate=rate, end_time=end_time,
-                         max_points=max_points, decimate=decimate, clock_period=clock_period,
-                         timeout_s=timeout_s, log=log)
+                         max_points=max_points, grid_spacing=grid_spacing, decimate=decimate,
+                         clock_period=clock_period, timeout_s=timeout_s, log=log)
     write_truth_files(cell, out, scenario=scenario, seed=seed)
     return summary
 
 
-def _run_graph(cell, out: Path, *, scenario, seed, rate, end_time, max_points, decimate,
-               clock_period, timeout_s, log) -> dict[str, Any]:
+def _run_graph(cell, out: Path, *, scenario, seed, rate, end_time, max_points, grid_spacing,
+               decimate, clock_period, timeout_s, log) -> dict[str, Any]:
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -147,7 +151,8 @@ def _run_graph(cell, out: Path, *, scenario, seed, rate, end_time, max_points, d
         for cls in (LaserTrackerNode, IgpsNode, ScannerNode, AgvRobotNode):
             extra = {}
             if cls is ScannerNode:
-                extra = dict(decimate=int(decimate), max_points=int(max_points or 0))
+                extra = dict(decimate=int(decimate), max_points=int(max_points or 0),
+                             grid_spacing=float(grid_spacing or 0.0))
             node = cls(cell=cell, context=context, parameter_overrides=P(**common, **extra))
             nodes.append(node)
             instruments.append(node)
@@ -159,7 +164,7 @@ def _run_graph(cell, out: Path, *, scenario, seed, rate, end_time, max_points, d
         plan_ns = int(getattr(cell, 'duration_ns', 0) or 0)
         if end_time:
             plan_ns = min(plan_ns, int(end_time * 1e9)) if plan_ns else int(end_time * 1e9)
-        period = float(clock_period or 0.01)
+        period = float(clock_period or 0.1)
         period_ns = int(round(period * 1e9))
         stop_ns = max(last_ns, plan_ns)
         stop_ns = -(-stop_ns // period_ns) * period_ns

@@ -189,7 +189,7 @@ def read_payloads(bag_dir, topics: Iterable[str] | None = None
             continue
         msg = ts.deserialize_cdr(data, msgtype)
         try:
-            payload = M.payload_from_msg(msgtype, msg)
+            payload = M.payload_from_msg(msgtype, msg, topic=topic)
         except InputError:
             continue
         stamp = M.header_stamp_ns(msg)

@@ -8,16 +8,18 @@ importing this module pulls in no ROS package.
 Payloads (what the simulation's events carry, what :func:`payload_to_msg` takes and
 :func:`payload_from_msg` returns), per message type:
 
-* ``sensor_msgs/msg/PointCloud2``: ``{'frame_id': str, 'points': structured ndarray (N,)}``
-  (the fields of docs/interfaces.md; float64 x y z for measurements, float32 for scanner
-  clouds).
+* ``sensor_msgs/msg/PointCloud2``: a dict with ``'frame_id'`` and the points, either as a
+  structured array under ``'cloud'`` (or ``'points'``) or as one (N,) array per field
+  (``x y z cov_xx ... target_id``; other keys are ignored).  :func:`payload_from_msg`
+  returns all three views: ``'cloud'`` and ``'points'`` (the structured array) and one
+  column view per field.
 * ``geometry_msgs/msg/PoseWithCovarianceStamped``: ``{'frame_id': parent, 'T': 4x4
-  T_parent_child (m), 'covariance': 6x6 (REP 103, parent-frame perturbation, m and rad)}``
-  (``'child_frame_id'`` optional, not carried by the message).
+  T_parent_child (m), 'covariance': 6x6 (REP 103, parent-frame perturbation, m and rad)}``;
+  ``'child_frame_id'`` is not carried by the message (read back from :data:`CHILD_FRAMES`).
 * ``nav_msgs/msg/Odometry``: as the pose plus ``'child_frame_id'`` and optional ``'twist'``
   (6,) and ``'twist_covariance'`` 6x6.
 * ``std_msgs/msg/String``: a dict (sent as JSON) or a str.
-* ``std_msgs/msg/Bool``: a bool.
+* ``std_msgs/msg/Bool``: ``{'data': bool}`` (a bare bool is accepted).
 * ``rosgraph_msgs/msg/Clock``: an int (ns).
 
 Time is integer nanoseconds throughout (``stamp_ns``).
@@ -56,6 +58,15 @@ TOPIC_TYPES: dict[str, str] = {
     '/global/points': POINTCLOUD2,
     '/global/scanner_pose': POSE_COV,
     '/diagnostics': DIAGNOSTICS,
+}
+
+#: Child frame of the pose topics (not carried by PoseWithCovarianceStamped).
+CHILD_FRAMES: dict[str, str] = {
+    '/tracker/ics_pose': 'ics',
+    '/igps/sensor_pose': 'ics',
+    '/robot/flange_pose': 'flange',
+    '/global/scanner_pose': 'scanner',
+    '/sim/truth/scanner_pose': 'scanner',
 }
 
 _NS = 1_000_000_000
@@ -257,7 +268,7 @@ def infer_msgtype(topic: str, payload: Any) -> str:
     if isinstance(payload, np.ndarray) and payload.dtype.names:
         return POINTCLOUD2
     if isinstance(payload, dict):
-        if isinstance(payload.get('points'), np.ndarray):
+        if _is_cloud_payload(payload):
             return POINTCLOUD2
         if 'T' in payload and 'child_frame_id' in payload and 'twist' in payload:
             return ODOMETRY
@@ -278,12 +289,43 @@ def _json_default(o):
     raise TypeError(f'not JSON serialisable: {type(o).__name__}')
 
 
+def _is_cloud_payload(payload: dict) -> bool:
+    for key in ('cloud', 'points'):
+        v = payload.get(key)
+        if isinstance(v, np.ndarray) and v.dtype.names:
+            return True
+    return all(isinstance(payload.get(k), np.ndarray) for k in ('x', 'y', 'z'))
+
+
+def cloud_of_payload(payload: dict) -> np.ndarray:
+    """The structured (N,) array of a cloud payload (``'cloud'``, ``'points'`` or columns)."""
+    for key in ('cloud', 'points'):
+        v = payload.get(key)
+        if isinstance(v, np.ndarray) and v.dtype.names:
+            return v
+    cols = {k: np.asarray(v) for k, v in payload.items()
+            if isinstance(v, np.ndarray) and v.ndim == 1}
+    if not all(k in cols for k in ('x', 'y', 'z')):
+        raise InputError('cloud payload', "'cloud', 'points' or (N,) columns x, y, z",
+                         sorted(payload))
+    n = cols['x'].shape[0]
+    bad = [k for k, v in cols.items() if v.shape[0] != n]
+    if bad:
+        raise InputError(f'cloud payload columns {bad}', f'{n} rows each', 'other lengths')
+    out = np.empty(n, dtype=[(k, v.dtype.newbyteorder('<')) for k, v in cols.items()])
+    for k, v in cols.items():
+        out[k] = v
+    return out
+
+
 def payload_to_msg(msgtype: str, payload: Any, *, stamp_ns: int):
     """The rclpy message of a simulation payload (forms in the module docstring)."""
     if msgtype == POINTCLOUD2:
-        if isinstance(payload, np.ndarray):
-            raise InputError('payload', "a dict with 'frame_id' and 'points'", 'a bare array')
-        return cloud_to_msg(payload['points'], frame_id=payload['frame_id'], stamp_ns=stamp_ns)
+        if not isinstance(payload, dict):
+            raise InputError('payload', "a dict with 'frame_id' and the points",
+                             type(payload).__name__)
+        return cloud_to_msg(cloud_of_payload(payload), frame_id=payload['frame_id'],
+                            stamp_ns=stamp_ns)
     if msgtype == POSE_COV:
         return pose_to_msg(payload['T'], payload['covariance'], frame_id=payload['frame_id'],
                            stamp_ns=stamp_ns)
@@ -309,13 +351,19 @@ def payload_to_msg(msgtype: str, payload: Any, *, stamp_ns: int):
     raise InputError('msgtype', 'a payload message type of io/messages.py', repr(msgtype))
 
 
-def payload_from_msg(msgtype: str, msg) -> Any:
+def payload_from_msg(msgtype: str, msg, *, topic: str | None = None) -> Any:
     """The payload form (module docstring) of an rclpy or rosbags message of ``msgtype``."""
     if msgtype == POINTCLOUD2:
-        return {'frame_id': msg.header.frame_id, 'points': cloud_from_msg(msg)}
+        cloud = cloud_from_msg(msg)
+        out = {name: cloud[name] for name in cloud.dtype.names}
+        out.update({'frame_id': msg.header.frame_id, 'cloud': cloud, 'points': cloud})
+        return out
     if msgtype == POSE_COV:
         T, cov = pose_from_msg(msg)
-        return {'frame_id': msg.header.frame_id, 'T': T, 'covariance': cov}
+        out = {'frame_id': msg.header.frame_id, 'T': T, 'covariance': cov}
+        if topic in CHILD_FRAMES:
+            out['child_frame_id'] = CHILD_FRAMES[topic]
+        return out
     if msgtype == ODOMETRY:
         return odom_from_msg(msg)
     if msgtype == STRING:
@@ -324,7 +372,7 @@ def payload_from_msg(msgtype: str, msg) -> Any:
         except ValueError:
             return msg.data
     if msgtype == BOOL:
-        return bool(msg.data)
+        return {'data': bool(msg.data)}
     if msgtype == CLOCK:
         return stamp_to_ns(msg.clock)
     if msgtype == DIAGNOSTICS:

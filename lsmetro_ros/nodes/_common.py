@@ -158,15 +158,17 @@ def spin_until_shutdown(node: Node, executor=None) -> None:
 _CELLS: dict = {}
 
 
-def sim_cell(scenario: str, seed: int):
-    """The seeded ``sim.cell.Cell`` of ``scenario`` (built once per process and shared, so
-    that composed nodes see one cell)."""
-    key = (str(scenario), int(seed))
+def sim_cell(scenario: str, seed: int, **cell_options):
+    """The seeded ``sim.cell.Cell`` of ``scenario`` (built once per process and options and
+    shared, so that composed nodes see one cell).  ``cell_options`` with value None are not
+    passed (the instrument files' defaults hold)."""
+    opts = {k: v for k, v in cell_options.items() if v is not None}
+    key = (str(scenario), int(seed), tuple(sorted(opts.items())))
     if key not in _CELLS:
         from lsmetro_ros.sim.cell import Cell
         from lsmetro_ros.sim.scenario import load_scenario
 
-        _CELLS[key] = Cell(load_scenario(scenario), seed=int(seed))
+        _CELLS[key] = Cell(load_scenario(scenario), seed=int(seed), **opts)
     return _CELLS[key]
 
 
@@ -177,12 +179,23 @@ class SimInstrumentNode(Node):
     ``header.stamp = t_ns``; the same seed gives the same messages whatever DDS timing does.
     Common parameters: ``scenario`` (str), ``seed`` (int), ``end_time`` (float s, 0 = whole
     plan: later events are not published), ``depth`` (int, queue depth),
-    ``diagnostics_period`` (float, sim s).  Subclasses set ``instrument`` and may add
-    parameters (``extra_params``) and override :meth:`transform` (e.g. decimation).
+    ``diagnostics_period`` (float, sim s).  Subclasses set ``instrument`` (the node's name
+    for diagnostics), ``cell_instruments`` (the ``cell.events(instrument=...)`` names it
+    publishes) and may add parameters (``extra_params``), options of the Cell
+    (:meth:`cell_options`) and override :meth:`transform` (e.g. decimation).
     """
 
     instrument = ''
+    cell_instruments: tuple[str, ...] = ()
     extra_params: dict[str, Any] = {}
+
+    def cell_options(self) -> dict[str, Any]:
+        """Keyword options of ``Cell(...)`` taken from this node's parameters."""
+        return {}
+
+    def selected_instruments(self) -> tuple[str, ...]:
+        """The ``cell.events`` instruments published (default ``cell_instruments``)."""
+        return self.cell_instruments
 
     def __init__(self, node_name: str, *, cell=None, **kwargs):
         super().__init__(node_name, **kwargs)
@@ -195,12 +208,14 @@ class SimInstrumentNode(Node):
         self.params = declare_params(self, {
             'scenario': 'rlshs-field', 'seed': 0, 'end_time': 0.0, 'depth': MEASUREMENT_DEPTH,
             'diagnostics_period': 1.0, **self.extra_params})
-        self.cell = cell if cell is not None else sim_cell(self.params['scenario'],
-                                                           self.params['seed'])
+        self.cell = cell if cell is not None else sim_cell(
+            self.params['scenario'], self.params['seed'], **self.cell_options())
         end_ns = int(round(self.params['end_time'] * 1e9)) if self.params['end_time'] > 0 \
             else None
-        self.events = [(int(t), topic, payload) for t, topic, payload
-                       in self.cell.events(instrument=self.instrument)
+        events = [e for name in self.selected_instruments()
+                  for e in self.cell.events(instrument=name)]
+        events.sort(key=lambda e: e[0])  # stable: each instrument's order is kept
+        self.events = [(int(t), topic, payload) for t, topic, payload in events
                        if end_ns is None or t <= end_ns]
         self.msgtypes: dict[str, str] = {}
         for _, topic, payload in self.events:

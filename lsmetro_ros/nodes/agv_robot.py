@@ -5,8 +5,9 @@ centimetre-class odometry), ``/robot/flange_pose`` (geometry_msgs/PoseWithCovari
 frame ``agv``: the robot's own T_agv_flange, 0.3 mm absolute) and ``/robot/moving``
 (std_msgs/Bool), plus the ``/sim/truth/...`` poses of the plan.
 
-Each event of ``Cell(scenario, seed).events(instrument='agv_robot')`` is published when
-``/clock`` passes its stamp (``header.stamp`` = the event time).  Parameters
+Each event of ``Cell(scenario, seed).events(instrument='agv_robot')`` and of
+``events(instrument='truth')`` (the ground truth of the plan, only on ``/sim/truth/...``) is
+published when ``/clock`` passes its stamp (``header.stamp`` = the event time).  Parameters
 (config/params/agv_robot.yaml):
 
 * ``scenario`` (str, ``'rlshs-field'``): built-in scenario name or YAML path.
@@ -14,6 +15,7 @@ Each event of ``Cell(scenario, seed).events(instrument='agv_robot')`` is publish
 * ``end_time`` (float, 0.0 s): publish only events up to this sim time; 0 = the whole plan.
 * ``depth`` (int, 1000): publisher queue depth (reliable, transient-local).
 * ``diagnostics_period`` (float, 1.0 s sim): period of the ``/diagnostics`` status.
+* ``publish_truth`` (bool, true): publish the ``/sim/truth/...`` events.
 * ``use_sim_time`` (bool, true).
 """
 from __future__ import annotations
@@ -25,9 +27,14 @@ class AgvRobotNode(C.SimInstrumentNode):
     """Publishes the AGV and robot events of the cell."""
 
     instrument = 'agv_robot'
+    cell_instruments = ('agv_robot', 'truth')
+    extra_params = {'publish_truth': True}
 
     def __init__(self, *, cell=None, **kwargs):
         super().__init__('agv_robot', cell=cell, **kwargs)
+
+    def selected_instruments(self) -> tuple[str, ...]:
+        return self.cell_instruments if self.params['publish_truth'] else ('agv_robot',)
 
 
 def main(args=None) -> None:

@@ -25,6 +25,7 @@ class IgpsNode(C.SimInstrumentNode):
     """Publishes the iGPS events of the cell."""
 
     instrument = 'igps'
+    cell_instruments = ('igps',)
 
     def __init__(self, *, cell=None, **kwargs):
         super().__init__('igps', cell=cell, **kwargs)

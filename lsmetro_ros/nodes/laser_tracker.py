@@ -5,7 +5,7 @@ target measured with x y z, range az el, covariance, sigmas, target_id, station,
 ``/tracker/ics_pose`` (geometry_msgs/PoseWithCovarianceStamped, frame ``tracker_<k>``:
 T_tracker_k_ics with its REP 103 covariance), plus the tracker's ``/sim/truth/...`` events.
 
-Each event of ``Cell(scenario, seed).events(instrument='laser_tracker')`` is published when
+Each event of ``Cell(scenario, seed).events(instrument='tracker')`` is published when
 ``/clock`` passes its stamp (``header.stamp`` = the event time).  Parameters
 (config/params/laser_tracker.yaml):
 
@@ -25,6 +25,7 @@ class LaserTrackerNode(C.SimInstrumentNode):
     """Publishes the laser tracker stations events of the cell."""
 
     instrument = 'laser_tracker'
+    cell_instruments = ('tracker',)
 
     def __init__(self, *, cell=None, **kwargs):
         super().__init__('laser_tracker', cell=cell, **kwargs)

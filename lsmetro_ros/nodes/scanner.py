@@ -11,42 +11,45 @@ Each event of ``Cell(scenario, seed).events(instrument='scanner')`` is published
 * ``scenario`` (str, ``'rlshs-field'``), ``seed`` (int, 0), ``end_time`` (float, 0.0 s = the
   whole plan), ``depth`` (int, 1000), ``diagnostics_period`` (float, 1.0 s sim),
   ``use_sim_time`` (bool, true): as for every simulated instrument.
-* ``decimate`` (int, 1): publish every ``decimate``-th point of each cloud (golden bags).
-* ``max_points`` (int, 0): at most this many points per cloud after decimation; 0 = all.
+* ``decimate`` (int, 1): publish every ``decimate``-th point of each cloud.
+* ``max_points`` (int, 0): the simulated scanner's cap on points per cloud (a Cell option:
+  the sim thins the grid); 0 = the instrument file's.
+* ``grid_spacing`` (float, 0.0 m): the scanner's XY grid spacing (a Cell option, coarser
+  grids keep golden bags small); 0 = the instrument file's.
 """
 from __future__ import annotations
 
 from lsmetro_ros.nodes import _common as C
 
 
-def decimate_cloud(points, *, decimate: int = 1, max_points: int = 0):
-    """Every ``decimate``-th row of a structured cloud (N,), at most ``max_points`` rows."""
-    step = max(1, int(decimate))
-    out = points[::step]
-    if max_points > 0 and out.shape[0] > max_points:
-        out = out[:: -(-out.shape[0] // int(max_points))]
-    return out
+def decimate_cloud(points, *, decimate: int = 1):
+    """Every ``decimate``-th row of a structured cloud (N,) (a view)."""
+    return points[::max(1, int(decimate))]
 
 
 class ScannerNode(C.SimInstrumentNode):
     """Publishes the scanner events of the cell (clouds optionally decimated)."""
 
     instrument = 'scanner'
-    extra_params = {'decimate': 1, 'max_points': 0}
+    cell_instruments = ('scanner',)
+    extra_params = {'decimate': 1, 'max_points': 0, 'grid_spacing': 0.0}
+
+    def cell_options(self):
+        return {'max_points': self.params['max_points'] or None,
+                'grid_spacing_m': self.params['grid_spacing'] or None}
 
     def __init__(self, *, cell=None, **kwargs):
         super().__init__('scanner', cell=cell, **kwargs)
-        if self.params['decimate'] < 1 or self.params['max_points'] < 0:
-            raise ValueError(f'scanner: decimate must be >= 1 and max_points >= 0, got '
-                             f'{self.params["decimate"]}, {self.params["max_points"]}')
+        if self.params['decimate'] < 1:
+            raise ValueError(f'scanner: decimate must be >= 1, got {self.params["decimate"]}')
 
     def transform(self, topic: str, payload):
-        if topic != '/scanner/points' or (self.params['decimate'] == 1
-                                          and self.params['max_points'] == 0):
+        if topic != '/scanner/points' or self.params['decimate'] == 1:
             return payload
-        return {**payload, 'points': decimate_cloud(payload['points'],
-                                                    decimate=self.params['decimate'],
-                                                    max_points=self.params['max_points'])}
+        from lsmetro_ros.io.messages import cloud_of_payload
+
+        cloud = decimate_cloud(cloud_of_payload(payload), decimate=self.params['decimate'])
+        return {'frame_id': payload['frame_id'], 'cloud': cloud}
 
 
 def main(args=None) -> None:

@@ -1,0 +1,60 @@
+"""``relay``: republishes every message of one topic unchanged (raw CDR bytes in and out).
+
+The transport's own cost, for the globalizer benchmark (``lsmetro bench globalizer``): the
+same three processes with this node instead of the globalizer measure what DDS alone takes.
+
+Parameters:
+
+* ``input_topic`` (str, ``'/scanner/points'``), ``output_topic`` (str, ``'/relay/points'``).
+* ``msg_type`` (str, ``'sensor_msgs/msg/PointCloud2'``): the topics' message type.
+* ``depth`` (int, 10): reliable keep-last queue depth of both ends.
+
+Example::
+
+    relay --ros-args -p input_topic:=/scanner/points -p output_topic:=/relay/points
+"""
+from __future__ import annotations
+
+import rclpy
+from rclpy.node import Node
+
+from lsmetro_ros.io.messages import message_class
+from lsmetro_ros.nodes import _common as C
+
+
+class RelayNode(Node):
+    """Raw subscription -> the same bytes published."""
+
+    def __init__(self, **kwargs):
+        super().__init__('relay', **kwargs)
+        p = C.declare_params(self, {'input_topic': '/scanner/points',
+                                    'output_topic': '/relay/points',
+                                    'msg_type': 'sensor_msgs/msg/PointCloud2', 'depth': 10})
+        cls = message_class(p['msg_type'])
+        qos = C.qos_subscriber(int(p['depth']))
+        self.count = 0
+        self.pub = self.create_publisher(cls, p['output_topic'], qos)
+        self.create_subscription(cls, p['input_topic'], self._on_msg, qos, raw=True)
+
+    def _on_msg(self, raw: bytes) -> None:
+        self.pub.publish(raw)
+        self.count += 1
+
+
+def main(args=None):
+    from lsmetro_ros.nodes.globalizer import apply_dds_profile
+
+    apply_dds_profile()
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = RelayNode()
+        C.spin_until_shutdown(node)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
