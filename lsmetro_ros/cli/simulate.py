@@ -55,7 +55,7 @@ def register(sub) -> None:
     p.add_argument('--decimate', type=int, default=1, metavar='K',
                    help='keep every K-th scanner point (default 1)')
     p.add_argument('--clock-period', type=float, default=None, metavar='S',
-                   help='sim time between /clock ticks (default 0.1 s; events keep their exact stamps)')
+                   help='sim time between /clock ticks (default 0.1 s; events keep exact stamps)')
     p.add_argument('--golden', action='store_true',
                    help=f'small golden bag: --end-time {GOLDEN["end_time"]:g} --max-points '
                         f'{GOLDEN["max_points"]} --clock-period {GOLDEN["clock_period"]:g} '
