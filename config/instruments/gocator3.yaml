@@ -1,0 +1,20 @@
+format: lsmetro-instrument
+version: 1
+type: structured_light_scanner
+model: LMI Gocator 3 series (binocular structured light, 5 Mpixel)
+source: >-
+  RLSHS paper section 5.1: X-Y spatial resolution 0.025 mm, depth range 87 mm, field of view
+  27 mm x 45 mm, verified VDE accuracy 0.025 mm. The standoff (projection centre to the middle
+  of the depth range) is not in the paper: 150 mm is an assumption. VDE accuracy read as
+  2 sigma of the per-point noise along the ray.
+coverage_k: 2
+fov_m: [0.045, 0.027]       # x (long side), y at the middle of the depth range
+depth_range_m: 0.087
+standoff_m: 0.150
+xy_spacing_m: 2.5e-5        # native (1e6+ points per view)
+grid_spacing_m: 1.0e-4      # simulated default: 4x coarser than native (~120k rays per view)
+accuracy:
+  vde_m: 2.5e-5
+outlier_fraction: 0.005     # sparse spatial discrete points (RLSHS Fig. 3)
+max_incidence_deg: 75.0
+exposure_s: 0.2

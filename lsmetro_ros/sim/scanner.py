@@ -1,0 +1,171 @@
+"""Structured-light area scanner: frustum, vectorised ray casting, noise and outliers.
+
+Scanner frame ``scanner`` (as the Gocator's and RLSHS Table 1): origin at the middle of the
+depth range, +z towards the sensor, x along the long side of the field of view.  Rays
+leave a virtual projection centre at ``(0, 0, standoff_m)`` through a regular grid on the
+z = 0 plane (spacing ``grid_spacing_m``), so the field of view is ``fov_m`` at z = 0 and the
+frustum narrows towards the sensor.  A point is kept where its ray's first hit (occlusion)
+lies within ``|z| <= depth_range_m / 2`` and the incidence angle is below
+``max_incidence_deg``.
+
+Noise: along the ray with ``sigma = accuracy.vde_m / coverage_k`` (the VDI/VDE figure read
+as 2 sigma), plus ``outlier_fraction`` sparse points spread uniformly in the frustum
+(RLSHS Fig. 3: "sparse spatial discrete points"); the dense background plane of Fig. 3-4
+is a real surface of the scene (the plate the balls sit on) and is hit like any other.
+
+The native Gocator spacing (0.025 mm) gives over 1e6 points per 27 x 45 mm view; the
+default simulated spacing is coarser (``grid_spacing_m`` in the file, 0.1 mm) and
+``max_points`` caps a cloud by a seeded random subset (small golden bags).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from lsmetro_ros.errors import FileFormatError
+from lsmetro_ros.sim.scenario import InstrumentSpec, _Reader, load_instrument
+from lsmetro_ros.sim.scene import ray_cast
+
+CLOUD_DTYPE = np.dtype([('x', '<f4'), ('y', '<f4'), ('z', '<f4'), ('intensity', '<f4')])
+
+
+class Scanner:
+    """A structured-light scanner built from an instrument file."""
+
+    def __init__(self, spec: InstrumentSpec | str, *, grid_spacing_m: float | None = None,
+                 max_points: int | None = None):
+        if not isinstance(spec, InstrumentSpec):
+            spec = load_instrument(spec, 'structured_light_scanner')
+        if spec.type != 'structured_light_scanner':
+            raise FileFormatError(spec.path, 'expected a structured_light_scanner file, got '
+                                  f'{spec.type}', 'type')
+        self.spec = spec
+        rd = _Reader(spec.path)
+        p = spec.params
+        self.model = spec.model
+        fov = rd.vector(p, 'fov_m', 2)
+        if np.any(fov <= 0) or np.any(fov > 5):
+            rd.fail('fov_m', 'two positive widths in metres (x, y)', fov.tolist())
+        self.fov = fov
+        self.depth_range = rd.number(p, 'depth_range_m', positive=True, max=5.0)
+        self.standoff = rd.number(p, 'standoff_m', default=0.15, positive=True)
+        if self.standoff <= self.depth_range / 2:
+            rd.fail('standoff_m', f'more than half the depth range ({self.depth_range / 2} m)',
+                    self.standoff)
+        self.native_spacing = rd.number(p, 'xy_spacing_m', default=2.5e-5, positive=True)
+        self.grid_spacing = grid_spacing_m or rd.number(p, 'grid_spacing_m', default=1e-4,
+                                                        positive=True)
+        if self.grid_spacing > min(fov) / 4:
+            raise FileFormatError(spec.path, f'grid spacing {self.grid_spacing} m leaves '
+                                  'fewer than 4 points across the field of view',
+                                  'grid_spacing_m')
+        acc = rd.mapping(p, 'accuracy')
+        self.sigma = rd.number(acc, 'accuracy.vde_m', positive=True, max=1e-2) / \
+            spec.coverage_k
+        self.outlier_fraction = rd.number(p, 'outlier_fraction', default=0.005, min=0.0,
+                                          max=0.5)
+        self.max_incidence = np.deg2rad(rd.number(p, 'max_incidence_deg', default=75.0,
+                                                  positive=True, max=90.0))
+        self.exposure_s = rd.number(p, 'exposure_s', default=0.2, positive=True)
+        mp = max_points if max_points is not None else p.get('max_points')
+        self.max_points = None if mp in (None, 0) else int(mp)
+
+    @property
+    def apex(self) -> np.ndarray:
+        return np.array([0.0, 0.0, self.standoff])
+
+    def ray_grid(self) -> np.ndarray:
+        """(N, 3) unit ray directions in the scanner frame (through the z = 0 grid)."""
+        nx = int(np.floor(self.fov[0] / self.grid_spacing)) + 1
+        ny = int(np.floor(self.fov[1] / self.grid_spacing)) + 1
+        xs = (np.arange(nx) - (nx - 1) / 2) * self.grid_spacing
+        ys = (np.arange(ny) - (ny - 1) / 2) * self.grid_spacing
+        X, Y = np.meshgrid(xs, ys, indexing='xy')
+        d = np.stack([X.ravel(), Y.ravel(), np.full(X.size, -self.standoff)], axis=1)
+        return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+    def in_frustum(self, points_scanner) -> np.ndarray:
+        """(N,) bool: inside the depth range and the field of view (scanner frame, m)."""
+        p = np.asarray(points_scanner, dtype=np.float64).reshape(-1, 3)
+        scale = self.standoff / np.maximum(self.standoff - p[:, 2], 1e-9)
+        u, v = p[:, 0] * scale, p[:, 1] * scale   # projected onto z = 0
+        return (np.abs(p[:, 2]) <= self.depth_range / 2) & \
+            (np.abs(u) <= self.fov[0] / 2 + 1e-12) & (np.abs(v) <= self.fov[1] / 2 + 1e-12)
+
+    def scan(self, T_world_scanner, surfaces, rng: np.random.Generator, *,
+             with_truth: bool = False):
+        """One exposure: (N,) structured array ``CLOUD_DTYPE`` in the scanner frame.
+
+        ``surfaces`` are scene primitives in ``world``; those outside the frustum's bounding
+        box are culled.  With ``with_truth`` also returns (N,) int surface index (-1 for an
+        outlier) and the (N, 3) noise-free points (scanner frame, float64).
+        """
+        T = np.asarray(T_world_scanner, dtype=np.float64)
+        R, t = T[:3, :3], T[:3, 3]
+        dirs_s = self.ray_grid()
+        apex_w = R @ self.apex + t
+        near = self.standoff - self.depth_range / 2
+        far = self.standoff + self.depth_range / 2
+        # bounding box of the frustum (world) for culling
+        corners = np.array([[sx * self.fov[0] / 2, sy * self.fov[1] / 2, 0.0]
+                            for sx in (-1, 1) for sy in (-1, 1)])
+        cdirs = corners - self.apex
+        cdirs /= np.linalg.norm(cdirs, axis=1, keepdims=True)
+        far_pts = self.apex + cdirs * (far / -cdirs[:, 2:3])
+        near_pts = self.apex + cdirs * (near / -cdirs[:, 2:3])
+        box_s = np.vstack([far_pts, near_pts])
+        box_w = box_s @ R.T + t
+        lo, hi = box_w.min(0), box_w.max(0)
+        kept = []
+        for s in surfaces:
+            slo, shi = s.bounds()
+            if np.all(shi >= lo) and np.all(slo <= hi):
+                kept.append(s)
+        dirs_w = dirs_s @ R.T
+        tt, idx = ray_cast(apex_w, dirs_w, kept)
+        hit = np.isfinite(tt)
+        p_s = self.apex + tt[hit, None] * dirs_s[hit]
+        ok = np.abs(p_s[:, 2]) <= self.depth_range / 2
+        hit_idx = np.flatnonzero(hit)[ok]
+        p_s, t_hit = p_s[ok], tt[hit][ok]
+        sidx = idx[hit_idx]
+        # incidence angle and intensity
+        p_w = p_s @ R.T + t
+        cos_inc = np.zeros(len(p_s))
+        albedo = np.zeros(len(p_s))
+        for k in np.unique(sidx):
+            m = sidx == k
+            nrm = kept[k].normal_at(p_w[m])
+            cos_inc[m] = np.abs(np.einsum('ij,ij->i', nrm, dirs_w[hit_idx[m]]))
+            albedo[m] = getattr(kept[k], 'albedo', 0.6)
+        vis = cos_inc >= np.cos(self.max_incidence)
+        p_s, t_hit, sidx, cos_inc, albedo = (a[vis] for a in (p_s, t_hit, sidx, cos_inc,
+                                                               albedo))
+        d_s = dirs_s[hit_idx[vis]]
+        n = len(p_s)
+        if self.max_points is not None and n > self.max_points:
+            sel = np.sort(rng.choice(n, self.max_points, replace=False))
+            p_s, t_hit, sidx, cos_inc, albedo, d_s = (a[sel] for a in (
+                p_s, t_hit, sidx, cos_inc, albedo, d_s))
+            n = self.max_points
+        true_s = p_s.copy()
+        noisy = p_s + (self.sigma * rng.standard_normal(n))[:, None] * d_s
+        intensity = np.clip(albedo * cos_inc + 0.02 * rng.standard_normal(n), 0.0, 1.0)
+        # sparse outliers, uniform in the frustum
+        n_out = rng.binomial(n, self.outlier_fraction) if n else 0
+        if n_out:
+            z = rng.uniform(-self.depth_range / 2, self.depth_range / 2, n_out)
+            scale = (self.standoff - z) / self.standoff
+            x = rng.uniform(-0.5, 0.5, n_out) * self.fov[0] * scale
+            y = rng.uniform(-0.5, 0.5, n_out) * self.fov[1] * scale
+            out_pts = np.stack([x, y, z], axis=1)
+            noisy = np.vstack([noisy, out_pts])
+            true_s = np.vstack([true_s, np.full((n_out, 3), np.nan)])
+            intensity = np.concatenate([intensity, rng.uniform(0.0, 0.3, n_out)])
+            sidx = np.concatenate([sidx, np.full(n_out, -1)])
+        cloud = np.empty(len(noisy), dtype=CLOUD_DTYPE)
+        cloud['x'], cloud['y'], cloud['z'] = noisy[:, 0], noisy[:, 1], noisy[:, 2]
+        cloud['intensity'] = intensity
+        if with_truth:
+            names = np.array([getattr(kept[k], 'name', '') if k >= 0 else '' for k in sidx])
+            return cloud, names, true_s
+        return cloud

@@ -1,0 +1,215 @@
+"""Laser tracker model: range + azimuth + elevation of one target at a time.
+
+Spherical coordinates in the station frame ``tracker_<k>`` (z up, azimuth from +x
+towards +y, elevation from the xy-plane)::
+
+    x = r cos(el) cos(az),  y = r cos(el) sin(az),  z = r sin(el)
+
+Noise (instrument file, spec read as MPE = ``coverage_k`` sigma, k = 2 by default):
+
+* range: ``sigma_r = (range.mpe_const_m + range.mpe_per_m * r) / k``
+* angles: ``sigma_az = sigma_el = angle.mpe_arcsec / k`` (arcsec, converted to rad), or,
+  where the file gives a transverse spec, ``(angle.mpe_const_m + angle.mpe_per_m r) / (k r)``.
+
+Each measurement carries its per-observation sigmas and the first-order 3x3 Cartesian
+covariance ``J diag(sigma_r^2, sigma_az^2, sigma_el^2) J^T``.  :func:`fit_pose` gives the
+pose of the ICS from its measured nests (Umeyama) with the 6x6 covariance of that
+estimator (first order, REP 103 order, parent-frame perturbation).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lsmetro_ros.core.registration import umeyama
+from lsmetro_ros.core.se3 import make_transform, skew
+from lsmetro_ros.errors import FileFormatError
+from lsmetro_ros.sim.scenario import InstrumentSpec, _Reader, load_instrument
+
+ARCSEC = np.pi / (180.0 * 3600.0)
+
+#: field names and dtypes of one /tracker/measurements row (docs/interfaces.md)
+MEASUREMENT_FIELDS = (
+    [(n, 'f8') for n in ('x', 'y', 'z', 'range', 'az', 'el', 'cov_xx', 'cov_xy', 'cov_xz',
+                          'cov_yy', 'cov_yz', 'cov_zz', 'sigma_range', 'sigma_az',
+                          'sigma_el')]
+    + [('target_id', 'u4'), ('station', 'u4'), ('kind', 'u1')])
+
+
+def cartesian_from_spherical(r, az, el) -> np.ndarray:
+    """(N, 3) Cartesian points from range (m), azimuth and elevation (rad)."""
+    r, az, el = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (r, az, el)))
+    ce = np.cos(el)
+    return np.stack([r * ce * np.cos(az), r * ce * np.sin(az), r * np.sin(el)], axis=-1)
+
+
+def spherical_from_cartesian(points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Range (m), azimuth, elevation (rad) of (N, 3) points in the station frame."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    r = np.linalg.norm(p, axis=1)
+    return r, np.arctan2(p[:, 1], p[:, 0]), np.arcsin(np.clip(p[:, 2] / r, -1.0, 1.0))
+
+
+def spherical_jacobian(r, az, el) -> np.ndarray:
+    """(N, 3, 3) d(x, y, z) / d(r, az, el)."""
+    r, az, el = (np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (r, az, el))
+    ca, sa, ce, se = np.cos(az), np.sin(az), np.cos(el), np.sin(el)
+    J = np.empty(r.shape + (3, 3))
+    J[:, 0] = np.stack([ce * ca, -r * ce * sa, -r * se * ca], axis=-1)
+    J[:, 1] = np.stack([ce * sa, r * ce * ca, -r * se * sa], axis=-1)
+    J[:, 2] = np.stack([se, np.zeros_like(r), r * ce], axis=-1)
+    return J
+
+
+@dataclass
+class TrackerNoise:
+    """Noise parameters of a tracker (k = 1 values derived from the instrument file)."""
+
+    range_const: float          # m (1 sigma)
+    range_per_m: float          # m/m (1 sigma)
+    angle_rad: float            # rad (1 sigma), used when angle_const is None
+    angle_const: float | None   # m (1 sigma, transverse)
+    angle_per_m: float | None
+    min_range: float
+    max_range: float
+    max_elevation: float        # rad
+
+    def sigmas(self, r) -> tuple[np.ndarray, np.ndarray]:
+        r = np.asarray(r, dtype=np.float64)
+        s_r = self.range_const + self.range_per_m * r
+        if self.angle_const is None:
+            s_a = np.full_like(r, self.angle_rad)
+        else:
+            s_a = (self.angle_const + self.angle_per_m * r) / np.maximum(r, 1e-6)
+        return s_r, s_a
+
+
+class LaserTracker:
+    """A laser tracker built from an instrument file (``type: laser_tracker``)."""
+
+    def __init__(self, spec: InstrumentSpec | str, *, noise_scale: float = 1.0):
+        if not isinstance(spec, InstrumentSpec):
+            spec = load_instrument(spec, 'laser_tracker')
+        if spec.type != 'laser_tracker':
+            raise FileFormatError(spec.path, f'expected a laser_tracker file, got {spec.type}',
+                                  'type')
+        self.spec = spec
+        rd = _Reader(spec.path)
+        p = spec.params
+        k = spec.coverage_k
+        rng_ = rd.mapping(p, 'range')
+        ang = rd.mapping(p, 'angle')
+        lim = rd.mapping(p, 'limits', required=False)
+        tim = rd.mapping(p, 'timing', required=False)
+        self.range_mode = rd.string(rng_, 'range.mode', default='adm', choices=['adm', 'ifm'])
+        rc = rd.number(rng_, 'range.mpe_const_m', min=0.0, max=1e-2)
+        rp = rd.number(rng_, 'range.mpe_per_m', min=0.0, max=1e-3)
+        if rc + rp <= 0:
+            rd.fail('range', 'a non-zero range accuracy', {'mpe_const_m': rc, 'mpe_per_m': rp})
+        if 'mpe_arcsec' in ang:
+            a = rd.number(ang, 'angle.mpe_arcsec', positive=True, max=100.0)
+            angle_rad, ac, ap = a * ARCSEC / k, None, None
+        elif 'mpe_const_m' in ang:
+            ac = rd.number(ang, 'angle.mpe_const_m', min=0.0, max=1e-2) / k
+            ap = rd.number(ang, 'angle.mpe_per_m', min=0.0, max=1e-3) / k
+            angle_rad = None
+        else:
+            rd.fail('angle', 'mpe_arcsec, or mpe_const_m and mpe_per_m (transverse)')
+        self.noise = TrackerNoise(
+            range_const=rc / k * noise_scale, range_per_m=rp / k * noise_scale,
+            angle_rad=(angle_rad or 0.0) * noise_scale,
+            angle_const=None if ac is None else ac * noise_scale,
+            angle_per_m=None if ap is None else ap * noise_scale,
+            min_range=rd.number(lim, 'limits.min_range_m', default=0.5, min=0.0),
+            max_range=rd.number(lim, 'limits.max_range_m', default=80.0, positive=True),
+            max_elevation=np.deg2rad(rd.number(lim, 'limits.max_elevation_deg', default=145.0,
+                                               positive=True)))
+        self.point_time_s = rd.number(tim, 'timing.point_time_s', default=2.0, positive=True)
+        self.ics_point_time_s = rd.number(tim, 'timing.ics_point_time_s', default=0.5,
+                                          positive=True)
+        self.slew_s = rd.number(tim, 'timing.slew_s', default=0.5, min=0.0)
+
+    def in_range(self, points_tracker) -> np.ndarray:
+        """(N,) bool: range within the limits and elevation inside the head's tilt range."""
+        r, _, el = spherical_from_cartesian(points_tracker)
+        return (r >= self.noise.min_range) & (r <= self.noise.max_range) & \
+            (np.abs(el) <= self.noise.max_elevation)
+
+    def measure(self, points_tracker, rng: np.random.Generator, *, target_id=None,
+                station: int = 1, kind=0, gross=None) -> dict[str, np.ndarray]:
+        """Measure the true target centres ``points_tracker`` (N, 3) m in ``tracker_<k>``.
+
+        ``gross`` is an optional (N,) range offset (m) added to model gross errors.
+        Returns a dict of (N,) arrays named as the PointCloud2 fields of
+        ``/tracker/measurements``.
+        """
+        p = np.asarray(points_tracker, dtype=np.float64).reshape(-1, 3)
+        n = p.shape[0]
+        r0, az0, el0 = spherical_from_cartesian(p)
+        s_r, s_a = self.noise.sigmas(r0)
+        r = r0 + s_r * rng.standard_normal(n)
+        az = az0 + s_a * rng.standard_normal(n)
+        el = el0 + s_a * rng.standard_normal(n)
+        if gross is not None:
+            r = r + np.asarray(gross, dtype=np.float64).reshape(n)
+        xyz = cartesian_from_spherical(r, az, el)
+        J = spherical_jacobian(r, az, el)
+        S = np.zeros((n, 3, 3))
+        S[:, 0, 0], S[:, 1, 1], S[:, 2, 2] = s_r ** 2, s_a ** 2, s_a ** 2
+        C = J @ S @ np.transpose(J, (0, 2, 1))
+        out = {'x': xyz[:, 0], 'y': xyz[:, 1], 'z': xyz[:, 2], 'range': r, 'az': az,
+               'el': el, 'cov_xx': C[:, 0, 0], 'cov_xy': C[:, 0, 1], 'cov_xz': C[:, 0, 2],
+               'cov_yy': C[:, 1, 1], 'cov_yz': C[:, 1, 2], 'cov_zz': C[:, 2, 2],
+               'sigma_range': s_r, 'sigma_az': s_a, 'sigma_el': s_a.copy(),
+               'target_id': np.broadcast_to(np.asarray(
+                   0 if target_id is None else target_id, dtype=np.uint32), (n,)).copy(),
+               'station': np.full(n, station, dtype=np.uint32),
+               'kind': np.broadcast_to(np.asarray(kind, dtype=np.uint8), (n,)).copy()}
+        return out
+
+
+def covariances_from_rows(rows: dict[str, np.ndarray]) -> np.ndarray:
+    """(N, 3, 3) covariance matrices from the ``cov_*`` fields of measurement rows."""
+    n = len(rows['cov_xx'])
+    C = np.empty((n, 3, 3))
+    C[:, 0, 0], C[:, 1, 1], C[:, 2, 2] = rows['cov_xx'], rows['cov_yy'], rows['cov_zz']
+    C[:, 0, 1] = C[:, 1, 0] = rows['cov_xy']
+    C[:, 0, 2] = C[:, 2, 0] = rows['cov_xz']
+    C[:, 1, 2] = C[:, 2, 1] = rows['cov_yz']
+    return C
+
+
+def fit_pose(points_child, points_parent, cov_parent, cov_child=None):
+    """``T_parent_child`` from corresponding points by Umeyama, with its 6x6 covariance.
+
+    Parameters
+    ----------
+    points_child : (N, 3) known coordinates in the child frame (e.g. ICS nests, m).
+    points_parent : (N, 3) the measured coordinates in the parent frame.
+    cov_parent : (N, 3, 3) covariances of the measurements (m^2).
+    cov_child : optional (N, 3, 3) or scalar variance of the known coordinates.
+
+    Returns ``T`` (4x4) and ``cov`` (6x6, REP 103 order of the parent-frame perturbation):
+    the first-order (sandwich) covariance of the unweighted least-squares estimator.
+    """
+    q = np.asarray(points_child, dtype=np.float64).reshape(-1, 3)
+    p = np.asarray(points_parent, dtype=np.float64).reshape(-1, 3)
+    _, R, t = umeyama(q, p)
+    T = make_transform(R, t)
+    Rq = q @ R.T
+    n = q.shape[0]
+    J = np.zeros((n, 3, 6))
+    J[:, :, :3] = np.eye(3)
+    for i in range(n):  # n = a handful of nests
+        J[i, :, 3:] = -skew(Rq[i])
+    C = np.asarray(cov_parent, dtype=np.float64).reshape(n, 3, 3).copy()
+    if cov_child is not None:
+        Cc = np.asarray(cov_child, dtype=np.float64)
+        Cc = Cc * np.eye(3) if Cc.ndim == 0 else Cc
+        C = C + R @ Cc @ R.T
+    A = np.einsum('nij,nik->jk', J, J)
+    B = np.einsum('nij,nik,nkl->jl', J, C, J)
+    Ai = np.linalg.inv(A)
+    cov = Ai @ B @ Ai
+    return T, 0.5 * (cov + cov.T)

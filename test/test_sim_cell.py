@@ -1,0 +1,92 @@
+"""The simulated cell: determinism, per-instrument streams, time order, truth."""
+import numpy as np
+import pytest
+
+from lsmetro_ros.errors import InputError
+from lsmetro_ros.sim.cell import Cell
+from lsmetro_ros.sim.scenario import load_scenario
+
+
+@pytest.fixture(scope='module')
+def field_cell():
+    return Cell(load_scenario('rlshs-field'), seed=3)
+
+
+def _values(events):
+    out = []
+    for e in events:
+        p = e.payload
+        if 'x' in p:
+            out.append(np.concatenate([p['x'], p['y'], p['z']]))
+        elif 'T' in p:
+            out.append(p['T'].ravel())
+        elif 'cloud' in p:
+            out.append(p['cloud']['z'][:50].astype(float))
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def test_same_seed_same_values_different_seed_different(field_cell):
+    a = field_cell.events('tracker')
+    b = Cell(load_scenario('rlshs-field'), seed=3).events('tracker')
+    c = Cell(load_scenario('rlshs-field'), seed=4).events('tracker')
+    assert [e.t_ns for e in a] == [e.t_ns for e in b]
+    np.testing.assert_array_equal(_values(a), _values(b))
+    assert np.abs(_values(a) - _values(c)).max() > 1e-6
+
+
+def test_events_time_ordered_and_integer_ns(field_cell):
+    ev = field_cell.events()
+    t = [e.t_ns for e in ev]
+    assert all(isinstance(x, int) for x in t)
+    assert t == sorted(t)
+    assert t[-1] <= field_cell.duration_ns
+
+
+def test_field_survey_every_station_sees_gcps(field_cell):
+    ev = field_cell.events('tracker')
+    stations = {e.payload['frame_id'] for e in ev}
+    assert stations == {'tracker_1', 'tracker_2', 'tracker_3', 'tracker_4'}
+    ranges = np.concatenate([e.payload['range'] for e in ev])
+    assert 9.5 < ranges.max() < 11.0      # station-to-GCP distances up to about 10 m
+    kinds = np.concatenate([e.payload['kind'] for e in ev])
+    assert np.all(kinds == 0)
+
+
+def test_instrument_streams_independent():
+    """A process generating only the tracker gets the same values as the full run."""
+    full = Cell('rlshs-mnct', seed=7, grid_spacing_m=5e-4)
+    all_tracker = [e for e in full.events() if e.topic.startswith('/tracker/')]
+    alone = Cell('rlshs-mnct', seed=7).events('tracker')
+    assert len(all_tracker) == len(alone)
+    np.testing.assert_array_equal(_values(all_tracker), _values(alone))
+
+
+def test_truth_and_true_extrinsics(field_cell):
+    tr = field_cell.truth()
+    assert tr['frames']['T_world_tracker_1'] == np.eye(4).tolist()
+    fld = field_cell.true_field()
+    assert set(fld.stations) == {'tracker_1', 'tracker_2', 'tracker_3', 'tracker_4'}
+    assert len(fld.gcps) == 40
+    cert = field_cell.certificates()
+    d_cert = {(d['a'], d['b']): d['distance_m']
+              for d in cert['artifacts']['mdcc_1']['distances']}
+    d_true = tr['artifacts']['mdcc_1']['distances_m']
+    err = np.array([d_true[f'{a}-{b}'] - v for (a, b), v in d_cert.items()])
+    assert len(err) == 28
+    assert 0 < np.abs(err).max() < 8e-6   # CMM certificate vs truth: +-2 um (k=2)
+
+
+def test_mnct_calibration_truth():
+    cell = Cell('rlshs-mnct', seed=1, grid_spacing_m=5e-4)
+    cal = cell.true_calibration()
+    assert cal.T_ics_scanner.shape == (4, 4)
+    tr = cell.truth()
+    assert len(tr['scans']) == 15
+    assert {s['station'] for s in tr['scans']} == {'position1', 'position2', 'position3'}
+
+
+def test_bad_arguments():
+    with pytest.raises(InputError, match='seed'):
+        Cell('rlshs-field', seed=-1)
+    with pytest.raises(InputError, match='instrument'):
+        Cell('rlshs-field', seed=0).events('laser')
