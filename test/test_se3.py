@@ -1,16 +1,10 @@
 """Transforms and pose covariance: seeded invariant loops, Jacobians, Monte Carlo."""
 import numpy as np
 import pytest
+from _stats import assert_cov_close
 
 from lsmetro_ros.core import se3
 from lsmetro_ros.errors import InputError
-
-
-def assert_cov_close(sample_cov, cov, tol=0.05):
-    """Whitened comparison: L^-1 S L^-T is the identity within sampling noise."""
-    L = np.linalg.cholesky(cov)
-    W = np.linalg.solve(L, np.linalg.solve(L, sample_cov).T)
-    np.testing.assert_allclose(W, np.eye(len(cov)), atol=tol)
 
 
 def random_pose(rng, scale=2.0):
