@@ -14,7 +14,7 @@ def test_association_and_fusion_monte_carlo():
     C = np.diag([4e-10, 1e-10, 9e-10])
     Cc = np.eye(3) * 1e-11
     errs = []
-    for trial in range(300):
+    for _trial in range(300):
         fm = FeatureMap(gate_m=0.003)
         for _ in range(4):
             for t in truth:

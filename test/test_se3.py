@@ -49,7 +49,7 @@ def test_compose_and_invert_covariance_monte_carlo():
     d1 = rng.multivariate_normal(np.zeros(6), cov1, n)
     d2 = rng.multivariate_normal(np.zeros(6), cov2, n)
     samples = np.array([se3.boxminus(se3.boxplus(T_a_b, x) @ se3.boxplus(T_b_c, y), T_a_c)
-                        for x, y in zip(d1, d2)])
+                        for x, y in zip(d1, d2, strict=True)])
     assert_cov_close(np.cov(samples.T), cov)
     T_b_a, covi = se3.invert_covariance(T_a_b, cov1)
     samples = np.array([se3.boxminus(se3.invert(se3.boxplus(T_a_b, x)), T_b_a) for x in d1])

@@ -14,7 +14,8 @@ def register(sub) -> None:
     for mod in sorted(pkgutil.iter_modules(bench_pkg.__path__), key=lambda m: m.name):
         module = importlib.import_module(f'lsmetro_ros.bench.{mod.name}')
         doc = (module.__doc__ or '').strip().splitlines()
-        bp = bsub.add_parser(mod.name, help=doc[0] if doc else mod.name, description=module.__doc__)
+        bp = bsub.add_parser(mod.name, help=doc[0] if doc else mod.name,
+                             description=module.__doc__)
         bp.add_argument('--json', action='store_true', help='print only the JSON object')
         module.add_arguments(bp)
         bp.set_defaults(func=_runner(module))

@@ -88,7 +88,8 @@ class FeatureMap:
             raise InputError('kind', f'one of {KINDS}', kind)
         c = np.asarray(centre, dtype=np.float64).reshape(3)
         C = np.asarray(cov, dtype=np.float64).reshape(3, 3)
-        Cc = np.zeros((3, 3)) if cov_common is None else np.asarray(cov_common, float).reshape(3, 3)
+        Cc = np.zeros((3, 3)) if cov_common is None else np.asarray(cov_common, float)
+        Cc = Cc.reshape(3, 3)
         best, best_d = None, self.gate_m
         for f in self._features:
             if f.kind != kind or abs(f.radius - radius) > 0.3 * max(f.radius, radius):
