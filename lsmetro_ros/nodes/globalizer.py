@@ -173,6 +173,7 @@ class GlobalizerNode(Node):
         self.diag = C.Diagnostics(self, 'globalizer')
         self.diag.counters['published'] = 0
         self._last_log = 0.0
+        self._timing = bool(os.environ.get('LSMETRO_GLOBALIZER_TIMING'))
         self._unlogged: dict[str, int] = {}
         depth = int(p['depth'])
         self.pub = self.create_publisher(PointCloud2, p['output_topic'], C.qos_subscriber(depth))
@@ -291,6 +292,7 @@ class GlobalizerNode(Node):
         return tr
 
     def _globalize(self, h: G.CloudHeader, raw: bytes) -> None:
+        t0 = time.perf_counter()
         ext = self.ext   # one consistent set, even if a reload swaps it meanwhile
         p = self.p
         try:
@@ -314,13 +316,20 @@ class GlobalizerNode(Node):
                             cov_points_scanner=self.cov_points_scanner):
             self.drop('nonfinite', f'cloud at {h.stamp_ns} ns')
             return
+        t1 = time.perf_counter()
         publish_serialized(self.pub, msg)
+        self.diag.values['publish_ms'] = round((time.perf_counter() - t1) * 1e3, 2)
         if p['publish_scanner_pose']:
             from lsmetro_ros.io.messages import pose_to_msg
 
             self.pose_pub.publish(pose_to_msg(T_ws, cov_ws, frame_id=frame,
                                               stamp_ns=h.stamp_ns))
         self.diag.count('published')
+        dt = (time.perf_counter() - t0) * 1e3
+        self.diag.values['process_ms'] = round(dt, 2)
+        if self._timing:
+            self.get_logger().info(f'cloud {h.stamp_ns}: {dt:.1f} ms, publish '
+                                   f'{self.diag.values["publish_ms"]} ms')
         self.diag.values['last_stamp_ns'] = h.stamp_ns
         self.diag.values['last_motion_um'] = round(look.motion_m * 1e6, 3)
 
