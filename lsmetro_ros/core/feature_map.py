@@ -110,3 +110,95 @@ class FeatureMap:
         n = best.n_obs
         best.radius = (best.radius * (n - 1) + float(radius)) / n
         return best
+
+    def add_cloud(self, fits, T_world_scanner, cov_world_scanner, *,
+                  cov_common6=None) -> list[Feature]:
+        """Add the fits of one world-frame cloud (``fit_cloud_features``).
+
+        T_world_scanner / cov_world_scanner : that cloud's pose and its 6x6 covariance;
+        cov_common6 : the part of it shared by every cloud (``common_pose_covariance``).
+        """
+        common6 = np.zeros((6, 6)) if cov_common6 is None else np.asarray(cov_common6)
+        indep6 = np.asarray(cov_world_scanner, dtype=np.float64) - common6
+        out = []
+        for f in fits:
+            cov = world_feature_covariance(f.centre, f.cov_fit, T_world_scanner, indep6)
+            c_scanner = transform_points(invert(T_world_scanner), f.centre[None])
+            cov_common = point_covariance_from_pose(T_world_scanner, common6, c_scanner)[0]
+            out.append(self.add(f.kind, f.centre, cov, f.radius, cov_common=cov_common))
+        return out
+
+
+@dataclass
+class FeatureFit:
+    """One feature fitted in one cloud: kind, centre (3,) m, cov_fit (3, 3) m^2 (scanner
+    noise only), radius m, n points used, RMS residual m."""
+
+    kind: str
+    centre: np.ndarray
+    cov_fit: np.ndarray
+    radius: float
+    n_points: int
+    rms: float
+
+
+def fit_cloud_features(points, *, sphere_radius: float | None = None,
+                       detect_holes: bool = True, hole_radius_max: float = 0.0125,
+                       scanner_sigma: float | None = None) -> list[FeatureFit]:
+    """Sphere centres (RLSHS §3.2) and, failing those, a hole centre (§5.5) in one cloud.
+
+    points : (N, 3) m, any frame (the result is in the same frame).
+    sphere_radius : nominal sphere radius (m); None skips the sphere search.
+    detect_holes : look for a circular hole in a plane patch when no sphere is found.
+    hole_radius_max : holes wider than this (m) are refused (RLSHS KLFs: 1-25 mm).
+    scanner_sigma : per-point noise (m) for the fits' covariance; None: a posteriori.
+    A cloud with no feature gives an empty list (not an error).
+    """
+    from lsmetro_ros.core.features import fit_hole
+    from lsmetro_ros.core.sphere_fit import fit_spheres
+    from lsmetro_ros.errors import DegenerateError
+
+    out: list[FeatureFit] = []
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise InputError('points', 'an (N, 3) array', pts.shape)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if sphere_radius:
+        try:
+            for s in fit_spheres(pts, nominal_radius=float(sphere_radius), sigma=scanner_sigma):
+                out.append(FeatureFit('sphere', s.centre, s.cov_centre, float(s.radius),
+                                      int(s.n_inliers), float(s.rms)))
+        except DegenerateError:
+            pass
+    if not out and detect_holes and pts.shape[0] >= 50:
+        try:
+            h = fit_hole(pts)
+        except DegenerateError:
+            h = None
+        if h is not None and 0 < h.radius <= hole_radius_max:
+            out.append(FeatureFit('hole', h.centre, h.cov_centre, float(h.radius),
+                                  int(h.n_edge), float(h.rms)))
+    return out
+
+
+def common_pose_covariance(T_world_scanner, *, T_ics_scanner=None, cov_ics_scanner=None,
+                           T_world_station=None, cov_world_station=None) -> np.ndarray:
+    """6x6 part of the covariance of ``T_world_scanner`` shared by every cloud.
+
+    That is the calibration (``T_ics_scanner``) and the field (``T_world_station``) errors,
+    propagated first order to ``T_world_scanner`` (REP 103, world-frame perturbation).
+    Either may be omitted (no contribution).
+    """
+    from lsmetro_ros.core.se3 import compose_covariance
+
+    T_ws = np.asarray(T_world_scanner, dtype=np.float64)
+    cov = np.zeros((6, 6))
+    if T_ics_scanner is not None and cov_ics_scanner is not None:
+        T_world_ics = T_ws @ invert(T_ics_scanner)
+        cov += compose_covariance(T_world_ics, np.zeros((6, 6)), T_ics_scanner,
+                                  cov_ics_scanner)[1]
+    if T_world_station is not None and cov_world_station is not None:
+        T_station_scanner = invert(T_world_station) @ T_ws
+        cov += compose_covariance(T_world_station, cov_world_station, T_station_scanner,
+                                  np.zeros((6, 6)))[1]
+    return cov
