@@ -71,3 +71,10 @@ def test_ball_scan_has_plane_sphere_and_outliers():
     assert abs(n_sphere - len(cap[0])) < 0.05 * len(cap[0])
     zc = centres[0][2] + 1.3 * 0.00635
     assert np.sum(np.abs(pts[:, 2] - zc) < 1e-4) > 2 * n_sphere
+
+
+def full_size() -> bool:
+    """True under `make test-full` (as conftest.full_size, importable in any import mode)."""
+    import os
+
+    return os.environ.get('LSMETRO_FULL') == '1'

@@ -125,8 +125,8 @@ class Registration:
     from the given point covariances (not scaled by the variance factor).
     chi2 : sum of squared Mahalanobis residuals; dof : 3N - 6;
     variance_factor : chi2 / dof; residuals_a : (N, 3) p_a - T_a_b p_b;
-    condition : condition number of the 6x6 normal matrix after scaling the translation by
-    the extent of the points (large = poorly determined rotation).
+    condition : ``(s1 / s2)^2`` of the singular values of the centred points in frame b
+    (large = nearly collinear, rotation about their axis poorly determined).
     """
 
     T_a_b: np.ndarray
@@ -185,7 +185,7 @@ def registration_jacobian(T_a_b, points_b) -> np.ndarray:
 
 
 def weighted_rigid(points_b, points_a, *, cov_b=None, cov_a=None, T0=None, max_iter: int = 20,
-                   tol: float = 1e-12, max_condition: float = 1e8) -> Registration:
+                   tol: float = 1e-12, max_condition: float = 1e6) -> Registration:
     """Rigid ``T_a_b`` minimising ``sum r_i^T (C_a,i + R C_b,i R^T)^-1 r_i`` (errors in both).
 
     points_b, points_a : (N, 3) corresponding points (m) in frames b and a.
@@ -193,8 +193,8 @@ def weighted_rigid(points_b, points_a, *, cov_b=None, cov_a=None, T0=None, max_i
     T0 : start (default: Umeyama with weights 1 / trace of the covariances).
 
     Gauss-Newton on SE(3) with the weights re-evaluated at each rotation (first-order
-    errors-in-variables).  Raises DegenerateError for collinear points or a normal matrix
-    whose (scaled) condition exceeds ``max_condition``.
+    errors-in-variables).  Raises DegenerateError for collinear points or a condition (see
+    :class:`Registration`) above ``max_condition``.
     """
     pb = as_points(points_b, 'points_b')
     pa = as_points(points_a, 'points_a')
@@ -226,13 +226,13 @@ def weighted_rigid(points_b, points_a, *, cov_b=None, cov_a=None, T0=None, max_i
     W = np.linalg.inv(Ca + R @ Cb @ R.T)
     r = pa - (pb @ R.T + T[:3, 3])
     H = registration_normal_matrix(T, pb, Ca, Cb)
-    ext = max(np.sqrt(np.mean(np.sum((pb - pb.mean(0)) ** 2, 1))), 1e-9)
-    Sc = np.diag([1, 1, 1, 1 / ext, 1 / ext, 1 / ext])
-    ev = np.linalg.eigvalsh(Sc @ H @ Sc)
-    cond = float(ev[-1] / max(ev[0], 1e-300))
+    # geometric condition: the rotation about the points' main axis is undetermined as they
+    # become collinear (weights' anisotropy is not a defect, so it is not counted)
+    sv = np.linalg.svd(pb - pb.mean(0), compute_uv=False)
+    cond = float((sv[0] / max(sv[1], 1e-300)) ** 2)
     if cond > max_condition:
         raise DegenerateError(f'registration poorly determined: condition {cond:.3g} > '
-                              f'{max_condition:.3g} (points nearly collinear?)')
+                              f'{max_condition:.3g} (points nearly collinear)')
     cov = np.linalg.inv(H)
     chi2 = float(np.einsum('ni,nij,nj->', r, W, r))
     dof = 3 * n - 6

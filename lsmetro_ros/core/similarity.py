@@ -11,13 +11,13 @@ step (eq. 6) keeps the second-order term of the Taylor expansion (eq. 5)::
 
     delta = (B^T P B - [l^T P][W])^-1 B^T P l,    l = xi_W - f(X0),
 
-i.e. a full Newton step on ``V^T P V``.  The scale is kept positive (``k < 0`` with R is the
-improper, reflected solution that Newton otherwise finds from some starts).  As the paper states, it is iterated until
-``|delta| < 1e-5`` (eq. 7).  For the "converges from any start" property this
-implementation adds what makes Newton globally convergent: when the full Hessian is not
-positive definite it falls back to the Gauss-Newton matrix ``B^T P B``, and a step that does
-not lower the cost is halved (backtracking).  Both safeguards are reported in
-``SimilarityResult.safeguards``.
+i.e. a full Newton step on ``V^T P V``.  The scale is kept positive (``k < 0`` with R is
+the improper, reflected solution that Newton otherwise finds from some starts).  As the
+paper states, it is iterated until ``|delta| < 1e-5`` (eq. 7).  For the "converges from
+any start" property this implementation adds what makes Newton globally convergent: when
+the full Hessian is not positive definite it falls back to the Gauss-Newton matrix
+``B^T P B``, and a step that does not lower the cost is halved (backtracking).  Both
+safeguards are reported in ``SimilarityResult.safeguards``.
 
 The covariance of the estimate is ``sigma0^2 (B^T P B)^-1`` at the solution (7x7), with
 ``sigma0^2`` the a-posteriori variance factor when ``P`` was built from unit weights or the
