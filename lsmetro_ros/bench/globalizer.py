@@ -95,14 +95,13 @@ def _median_s(fn, repeat: int) -> float:
 def core_timings(n: int, *, repeat: int = 9, uncertainty: str = 'none') -> dict:
     """The three in-process timings (points per second) on one cloud of ``n`` points."""
     from lsmetro_ros.core import globalize as G
-    from lsmetro_ros.nodes.globalizer import OutputBuffers
 
     pts = make_cloud(n)
     raw = bytes(cloud_cdr(pts, stamp_ns=123 * NS))
     T = _T_world_scanner()
     cov = np.diag([1e-10] * 3 + [1e-11] * 3)
     R, t = T[:3, :3], T[:3, 3]
-    bufs = OutputBuffers()
+    bufs = G.OutputBuffers()
     trs = {}
 
     def core():   # what GlobalizerNode._globalize does with the bytes

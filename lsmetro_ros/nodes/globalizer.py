@@ -17,10 +17,8 @@ from __future__ import annotations
 
 import os
 import time
-from collections import deque
 from pathlib import Path
 
-import numpy as np
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -113,23 +111,6 @@ def _file_key(path: str):
     return (st.st_ino, st.st_mtime_ns, st.st_size)
 
 
-class OutputBuffers:
-    """Reusable output messages by size: a bytearray is written in place and published
-    (rclpy copies it), so no 30 MB allocation and page faults per cloud."""
-
-    def __init__(self, keep: int = 2):
-        self._bufs: dict[int, bytearray] = {}
-        self.keep = keep
-
-    def get(self, size: int) -> bytearray:
-        buf = self._bufs.get(size)
-        if buf is None:
-            if len(self._bufs) >= self.keep:
-                self._bufs.pop(next(iter(self._bufs)))
-            buf = self._bufs[size] = bytearray(size)
-        return buf
-
-
 def publish_serialized(pub, data) -> None:
     """Publish serialised CDR ``data`` (bytes or bytearray) without a bytes copy if rclpy
     accepts the buffer (its C++ side copies it anyway)."""
@@ -144,7 +125,8 @@ def publish_serialized(pub, data) -> None:
 
 
 class GlobalizerNode(Node):
-    """Raw clouds + poses -> core/globalize -> serialised world-frame clouds."""
+    """Raw clouds + poses -> :class:`lsmetro_ros.core.globalize.Globalizer` -> serialised
+    world-frame clouds."""
 
     def __init__(self, **kwargs):
         super().__init__('globalizer', **kwargs)
@@ -154,27 +136,16 @@ class GlobalizerNode(Node):
 
         C.use_sim_time_by_default(self)
         p = self.p = C.declare_params(self, DEFAULTS)
-        if p['output_precision'] not in _PRECISION:
-            raise LsmetroError(f"output_precision: expected 'float64' or 'float32', got "
-                               f"{p['output_precision']!r}")
-        if p['uncertainty'] not in ('none', 'sigma', 'covariance'):
-            raise LsmetroError(f"uncertainty: expected 'none', 'sigma' or 'covariance', got "
-                               f"{p['uncertainty']!r}")
-        self.ext = load_extrinsics(p['calibration_file'], p['field_file'])  # refuse to start
-        self._file_keys = {k: _file_key(v) for k, v in self.ext.sources.items()}
-        self.poses = G.PoseBuffer(max_gap_ns=int(p['max_pose_gap_s'] * 1e9),
-                                  keep_ns=int(p['pose_history_s'] * 1e9))
-        self.pending: deque = deque()   # (t_received, header, raw bytes)
-        self.exposures: dict[int, int] = {}
-        self.transformers: dict = {}
-        self.out_bufs = OutputBuffers()
-        s = float(p['scanner_sigma_m'])
-        self.cov_points_scanner = np.eye(3) * s * s if s > 0 else None
+        for k, v in p.items():
+            self._check_param(k, v)
+        ext = load_extrinsics(p['calibration_file'], p['field_file'])  # refuses to start
+        self._file_keys = {k: _file_key(v) for k, v in ext.sources.items()}
+        self.core = G.Globalizer(ext, self._config(), emit=self._emit, on_drop=self._on_drop)
         self.diag = C.Diagnostics(self, 'globalizer')
-        self.diag.counters['published'] = 0
+        self.diag.counters = self.core.counters     # the core's counters, published as is
         self._last_log = 0.0
-        self._timing = bool(os.environ.get('LSMETRO_GLOBALIZER_TIMING'))
         self._unlogged: dict[str, int] = {}
+        self._timing = bool(os.environ.get('LSMETRO_GLOBALIZER_TIMING'))
         depth = int(p['depth'])
         self.pub = self.create_publisher(PointCloud2, p['output_topic'], C.qos_subscriber(depth))
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, p['pose_output_topic'],
@@ -194,13 +165,34 @@ class GlobalizerNode(Node):
             f"globalizer: {p['cloud_topic']} + {p['pose_topic']} -> {p['output_topic']} "
             f"({p['output_precision']}, uncertainty {p['uncertainty']}); calibration "
             f"{p['calibration_file']}, field {p['field_file']} (stations "
-            f"{sorted(self.ext.stations)})")
+            f"{sorted(ext.stations)})")
 
-    # --- drops -----------------------------------------------------------------------------
+    def _config(self) -> G.GlobalizerConfig:
+        p = self.p
+        return G.GlobalizerConfig(
+            scanner_frame=p['scanner_frame'], world_frame=p['world_frame'],
+            precision=_PRECISION[p['output_precision']], uncertainty=p['uncertainty'],
+            scanner_sigma_m=float(p['scanner_sigma_m']),
+            max_pose_gap_ns=int(float(p['max_pose_gap_s']) * 1e9),
+            exposure_ns=int(float(p['exposure_s']) * 1e9),
+            max_motion_m=float(p['stability_translation_m']),
+            max_motion_rad=float(p['stability_rotation_rad']),
+            max_pending=int(p['max_pending']),
+            pose_history_ns=int(float(p['pose_history_s']) * 1e9))
 
-    def drop(self, reason: str, detail: str = '') -> None:
-        """Count a drop by reason and log it (at most one log line per second, with counts)."""
-        self.diag.count(f'dropped_{reason}')
+    @staticmethod
+    def _check_param(name, value) -> None:
+        if name == 'output_precision' and value not in _PRECISION:
+            raise LsmetroError(f"output_precision: expected 'float64' or 'float32', got "
+                               f"{value!r}")
+        if name == 'uncertainty' and value not in ('none', 'sigma', 'covariance'):
+            raise LsmetroError(f"uncertainty: expected 'none', 'sigma' or 'covariance', got "
+                               f"{value!r}")
+
+    # --- drops and outputs ----------------------------------------------------------------
+
+    def _on_drop(self, reason: str, detail: str) -> None:
+        """Log drops (at most one line per second, with the counts since the last one)."""
         self._unlogged[reason] = self._unlogged.get(reason, 0) + 1
         now = time.monotonic()
         if now - self._last_log >= 1.0:
@@ -210,6 +202,25 @@ class GlobalizerNode(Node):
             self._unlogged.clear()
             self._last_log = now
 
+    def _emit(self, out: G.GlobalCloud) -> None:
+        t1 = time.perf_counter()
+        publish_serialized(self.pub, out.message)
+        publish_ms = (time.perf_counter() - t1) * 1e3
+        if self.p['publish_scanner_pose']:
+            from lsmetro_ros.io.messages import pose_to_msg
+
+            self.pose_pub.publish(pose_to_msg(out.T_world_scanner, out.cov_world_scanner,
+                                              frame_id=self.p['world_frame'],
+                                              stamp_ns=out.stamp_ns))
+        v = self.diag.values
+        v['last_stamp_ns'] = out.stamp_ns
+        v['last_motion_um'] = round(out.motion_m * 1e6, 3)
+        v['transform_ms'] = round(self.core.last_process_s * 1e3, 2)
+        v['publish_ms'] = round(publish_ms, 2)
+        if self._timing:
+            self.get_logger().info(f'cloud {out.stamp_ns}: transform {v["transform_ms"]} ms, '
+                                   f'publish {v["publish_ms"]} ms')
+
     # --- inputs ---------------------------------------------------------------------------
 
     def _on_info(self, msg) -> None:
@@ -217,167 +228,68 @@ class GlobalizerNode(Node):
 
         try:
             info = json.loads(msg.data)
-            self.exposures[int(info['stamp_ns'])] = int(info['exposure_ns'])
+            self.core.set_exposure(int(info['stamp_ns']), int(info['exposure_ns']))
         except (ValueError, KeyError, TypeError):
             return
-        while len(self.exposures) > 200:
-            self.exposures.pop(next(iter(self.exposures)))
 
     def _on_pose(self, msg) -> None:
         from lsmetro_ros.io.messages import stamp_to_ns
 
-        try:
-            p, o = msg.pose.pose.position, msg.pose.pose.orientation
-            frame = msg.header.frame_id
-            if frame not in self.ext.stations:
-                raise G.CloudRejected('pose_unknown_frame', f'{frame!r}')
-            sample = G.check_pose(stamp_to_ns(msg.header.stamp), frame, [p.x, p.y, p.z],
-                                  [o.x, o.y, o.z, o.w], msg.pose.covariance)
-            self.poses.add(sample)
-        except G.CloudRejected as e:
-            self.drop(e.reason, e.detail)
-            return
-        self._process()
+        p, o = msg.pose.pose.position, msg.pose.pose.orientation
+        self.core.add_pose(stamp_to_ns(msg.header.stamp), msg.header.frame_id, [p.x, p.y, p.z],
+                           [o.x, o.y, o.z, o.w], msg.pose.covariance)
 
     def _on_cloud(self, raw: bytes) -> None:
-        try:
-            h = G.parse_pointcloud2_cdr(raw)
-            G.check_cloud(h, frame_id=self.p['scanner_frame'])
-        except G.CloudRejected as e:
-            self.drop(e.reason, e.detail)
-            return
-        if len(self.pending) >= int(self.p['max_pending']):
-            self.pending.popleft()
-            self.drop('queue_full')
-        self.pending.append((time.monotonic(), h, raw))
-        self._process()
-
-    # --- processing ------------------------------------------------------------------------
-
-    def _exposure_ns(self, stamp_ns: int) -> int:
-        return self.exposures.get(stamp_ns, int(self.p['exposure_s'] * 1e9))
-
-    def _process(self) -> None:
-        keep = deque()
-        while self.pending:
-            item = self.pending.popleft()
-            t_recv, h, raw = item
-            half = self._exposure_ns(h.stamp_ns) // 2
-            oldest = self.poses._samples[0].stamp_ns if len(self.poses) else None
-            if oldest is not None and h.stamp_ns - half < oldest:
-                self.drop('no_pose', f'cloud stamp {h.stamp_ns} ns before the oldest pose')
-                continue
-            if not self.poses.ready(h.stamp_ns, half):
-                keep.append(item)
-                continue
-            self._globalize(h, raw)
-        self.pending = keep
+        self.core.add_cloud(raw, t_arrival=time.monotonic())
 
     def _expire(self) -> None:
-        now = time.monotonic()
-        wait = float(self.p['max_wait_s'])
-        while self.pending and now - self.pending[0][0] > wait:
-            _, h, _ = self.pending.popleft()
-            self.drop('no_pose', f'no pose after stamp {h.stamp_ns} ns within {wait} s')
-
-    def _transformer(self, h: G.CloudHeader) -> G.CloudTransformer:
-        key = (tuple((f.name, f.offset, f.datatype, f.count) for f in h.fields), h.point_step)
-        tr = self.transformers.get(key)
-        if tr is None:
-            if len(self.transformers) > 16:
-                self.transformers.clear()
-            tr = self.transformers[key] = G.CloudTransformer(
-                h.fields, h.point_step, precision=_PRECISION[self.p['output_precision']],
-                uncertainty=self.p['uncertainty'])
-        return tr
-
-    def _globalize(self, h: G.CloudHeader, raw: bytes) -> None:
-        t0 = time.perf_counter()
-        ext = self.ext   # one consistent set, even if a reload swaps it meanwhile
-        p = self.p
-        try:
-            look = self.poses.lookup(h.stamp_ns, exposure_ns=self._exposure_ns(h.stamp_ns),
-                                     max_motion_m=float(p['stability_translation_m']),
-                                     max_motion_rad=float(p['stability_rotation_rad']))
-            T_ws, cov_ws = G.scanner_pose_world(ext, look.station, look.T, look.cov)
-        except G.CloudRejected as e:
-            self.drop(e.reason, e.detail)
-            return
-        tr = self._transformer(h)
-        n = h.n_points
-        frame = p['world_frame']
-        size = G.pointcloud2_cdr_size(frame, tr.out_fields, n, tr.out_step)
-        buf = self.out_bufs.get(size)
-        msg, data = G.build_pointcloud2_cdr(stamp_ns=h.stamp_ns, frame_id=frame,
-                                            fields=tr.out_fields, n_points=n,
-                                            point_step=tr.out_step, out=buf)
-        src = memoryview(raw)[h.data_offset:h.data_offset + h.data_nbytes]
-        if not tr.transform(src, data, n, T_ws, cov_world_scanner=cov_ws,
-                            cov_points_scanner=self.cov_points_scanner):
-            self.drop('nonfinite', f'cloud at {h.stamp_ns} ns')
-            return
-        t1 = time.perf_counter()
-        publish_serialized(self.pub, msg)
-        self.diag.values['publish_ms'] = round((time.perf_counter() - t1) * 1e3, 2)
-        if p['publish_scanner_pose']:
-            from lsmetro_ros.io.messages import pose_to_msg
-
-            self.pose_pub.publish(pose_to_msg(T_ws, cov_ws, frame_id=frame,
-                                              stamp_ns=h.stamp_ns))
-        self.diag.count('published')
-        dt = (time.perf_counter() - t0) * 1e3
-        self.diag.values['process_ms'] = round(dt, 2)
-        if self._timing:
-            self.get_logger().info(f'cloud {h.stamp_ns}: {dt:.1f} ms, publish '
-                                   f'{self.diag.values["publish_ms"]} ms')
-        self.diag.values['last_stamp_ns'] = h.stamp_ns
-        self.diag.values['last_motion_um'] = round(look.motion_m * 1e6, 3)
+        self.core.expire(time.monotonic(), float(self.p['max_wait_s']))
 
     # --- configuration --------------------------------------------------------------------
 
     def _on_set_parameters(self, params) -> SetParametersResult:
-        new = {x.name: x.value for x in params}
+        new = {x.name: x.value for x in params if x.name in self.p}
+        try:
+            for k, v in new.items():
+                self._check_param(k, v)
+        except LsmetroError as e:
+            return SetParametersResult(successful=False, reason=str(e))
         files = {k: new.get(k, self.p[k]) for k in ('calibration_file', 'field_file')}
+        ext = None
         if any(k in new for k in files):
             try:
                 ext = load_extrinsics(files['calibration_file'], files['field_file'])
             except LsmetroError as e:
                 self.get_logger().error(f'parameter change refused: {e}')
                 return SetParametersResult(successful=False, reason=str(e))
+        self.p.update(new)
+        cfg = self._config()
+        if (cfg.precision, cfg.uncertainty) != (self.core.cfg.precision,
+                                                self.core.cfg.uncertainty):
+            self.core.transformers.clear()
+        self.core.cfg = cfg
+        self.core.poses.max_gap_ns = cfg.max_pose_gap_ns
+        if ext is not None:
             self._swap(ext, 'parameter change')
-        for k, v in new.items():
-            if k in self.p and k not in ('calibration_file', 'field_file'):
-                if k in ('output_precision', 'uncertainty'):
-                    ok = (v in _PRECISION) if k == 'output_precision' else \
-                        (v in ('none', 'sigma', 'covariance'))
-                    if not ok:
-                        return SetParametersResult(successful=False, reason=f'{k}: {v!r}')
-                    self.transformers.clear()
-                if k == 'scanner_sigma_m':
-                    s = float(v)
-                    self.cov_points_scanner = np.eye(3) * s * s if s > 0 else None
-                if k == 'max_pose_gap_s':
-                    self.poses.max_gap_ns = int(float(v) * 1e9)
-                self.p[k] = v
-        self.p.update(files)
         return SetParametersResult(successful=True)
 
     def _swap(self, ext: G.Extrinsics, why: str) -> None:
-        self.ext = ext     # a single reference assignment: never half-applied
+        self.core.extrinsics = ext     # a single reference assignment: never half-applied
         self._file_keys = {k: _file_key(v) for k, v in ext.sources.items()}
-        self.diag.count('reloads')
+        self.core.counters['reloads'] = self.core.counters.get('reloads', 0) + 1
         self.get_logger().info(f'extrinsics reloaded ({why}): {ext.sources}')
 
     def _check_files(self) -> None:
-        keys = {k: _file_key(v) for k, v in self.ext.sources.items()}
+        sources = self.core.extrinsics.sources
+        keys = {k: _file_key(v) for k, v in sources.items()}
         if keys == self._file_keys:
             return
         try:
-            ext = load_extrinsics(self.ext.sources['calibration_file'],
-                                  self.ext.sources['field_file'])
+            ext = load_extrinsics(sources['calibration_file'], sources['field_file'])
         except LsmetroError as e:
             self._file_keys = keys     # report once per change, keep the old extrinsics
-            self.diag.count('reload_failed')
+            c = self.core.counters
+            c['reload_failed'] = c.get('reload_failed', 0) + 1
             self.diag.set(C.Diagnostics.WARN, f'reload failed, previous extrinsics kept: {e}')
             self.get_logger().error(f'reload failed, previous extrinsics kept: {e}')
             return
@@ -385,8 +297,8 @@ class GlobalizerNode(Node):
         self._swap(ext, 'file replaced')
 
     def _publish_diagnostics(self) -> None:
-        self.diag.values['pending'] = len(self.pending)
-        self.diag.values['poses_buffered'] = len(self.poses)
+        self.diag.values['pending'] = len(self.core.pending)
+        self.diag.values['poses_buffered'] = len(self.core.poses)
         self.diag.publish()
 
 
