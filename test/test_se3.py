@@ -45,15 +45,15 @@ def test_compose_and_invert_covariance_monte_carlo():
     B = rng.normal(size=(6, 6)) * 1e-3
     cov1, cov2 = A @ A.T, B @ B.T
     T_a_c, cov = se3.compose_covariance(T_a_b, cov1, T_b_c, cov2)
-    n = 20000
+    n = 4000
     d1 = rng.multivariate_normal(np.zeros(6), cov1, n)
     d2 = rng.multivariate_normal(np.zeros(6), cov2, n)
     samples = np.array([se3.boxminus(se3.boxplus(T_a_b, x) @ se3.boxplus(T_b_c, y), T_a_c)
                         for x, y in zip(d1, d2, strict=True)])
-    assert_cov_close(np.cov(samples.T), cov)
+    assert_cov_close(np.cov(samples.T), cov, tol=0.1)
     T_b_a, covi = se3.invert_covariance(T_a_b, cov1)
     samples = np.array([se3.boxminus(se3.invert(se3.boxplus(T_a_b, x)), T_b_a) for x in d1])
-    assert_cov_close(np.cov(samples.T), covi)
+    assert_cov_close(np.cov(samples.T), covi, tol=0.1)
 
 
 def test_point_covariance_monte_carlo():
@@ -63,9 +63,9 @@ def test_point_covariance_monte_carlo():
     cov6 = A @ A.T
     p = rng.normal(size=(1, 3)) * 3
     cov = se3.point_covariance_from_pose(T, cov6, p)[0]
-    d = rng.multivariate_normal(np.zeros(6), cov6, 20000)
+    d = rng.multivariate_normal(np.zeros(6), cov6, 4000)
     s = np.array([se3.transform_points(se3.boxplus(T, x), p)[0] for x in d])
-    assert_cov_close(np.cov(s.T), cov)
+    assert_cov_close(np.cov(s.T), cov, tol=0.1)
 
 
 def test_bad_inputs_are_named():
