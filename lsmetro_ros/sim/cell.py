@@ -136,10 +136,23 @@ class Cell:
             for _ in range(item['repeats']):
                 for tid in item['targets']:
                     t += s_to_ns(self.tracker.slew_s + self.tracker.point_time_s)
-                    self._survey_jobs.append((t, item['station'], tid))
+                    self._survey_jobs.append((t, item['station'], tid, None))
+            for tid in item['probe']:  # SMR probing: points on a cap of radius R + r_smr
+                r = self.targets[tid]['radius'] + item['smr_radius']
+                nrm = self.targets[tid].get('normal', np.array([0.0, 0.0, 1.0]))
+                d = truth_rng.standard_normal((item['probe_points'], 3))
+                d /= np.linalg.norm(d, axis=1, keepdims=True)
+                d[d @ nrm < 0.2] *= -1  # the reachable (upper) cap
+                d = d[d @ nrm >= 0.2] if np.sum(d @ nrm >= 0.2) >= 4 else d
+                for u in d:
+                    t += s_to_ns(self.tracker.ics_point_time_s)
+                    self._survey_jobs.append((t, item['station'], tid,
+                                              self.targets[tid]['xyz'] + r * u))
         self.motion: Motion | None = None
         if plan['stations']:
-            targets_world = {k: v['xyz'] for k, v in self.targets.items()}
+            R_art = {a.name: a.T_world_artifact[:3, :3] for a in sc_.artifacts}
+            targets_world = {k: (v['xyz'], R_art[v['artifact']])
+                             for k, v in self.targets.items()}
             point_s = (self.tracker.slew_s + self.tracker.point_time_s) if self.tracker else 0
             self.motion = build_motion(plan, targets_world, rig, self.robot,
                                        self.scanner.exposure_s, truth_rng,
@@ -156,6 +169,8 @@ class Cell:
         nrm = None if e.normal is None else R @ e.normal
         rec = {'id': e.id, 'type': e.type, 'artifact': a.name, 'kind': a.kind, 'xyz': c,
                'radius': e.radius, 'scan_ball': e.scan_ball, 'igps_receiver': e.igps_receiver}
+        if nrm is not None:
+            rec['normal'] = nrm
         self.targets[e.id] = rec
         if e.type == 'nest':
             if e.scan_ball:
@@ -253,12 +268,14 @@ class Cell:
         rng = self._rng('tracker')
         out: list[Event] = []
         jobs = list(self._survey_jobs)
-        for t, st, tid in jobs:
-            p = self.targets[tid]['xyz']
+        for t, st, tid, probe_point in jobs:
+            p = self.targets[tid]['xyz'] if probe_point is None else probe_point
             if not self._visible(st, p[None])[0]:
                 continue
-            out.append(Event(t, '/tracker/measurements', self._tracker_row(rng, st, [tid],
-                                                                            p[None])))
+            rows = self._tracker_row(rng, st, [tid], p[None])
+            if probe_point is not None:
+                rows['kind'][:] = KINDS['artifact_sphere']
+            out.append(Event(t, '/tracker/measurements', rows))
         if self.motion is None:
             return out
         ids = sorted(self.ics_nests_true)

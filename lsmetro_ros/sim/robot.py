@@ -175,7 +175,9 @@ def build_motion(plan: dict, targets_world: dict[int, np.ndarray], rig: dict,
                  survey_point_s: float = 2.5) -> Motion:
     """Schedule the plan's AGV stations from ``t_start_ns`` and draw the carrier's errors.
 
-    ``targets_world`` maps target ids to true world centres (for ``look_at`` ids).
+    ``targets_world`` maps target ids to (true world centre (3,), R_world_artifact 3x3), for
+    ``look_at`` ids (a viewpoint with ``frame: artifact`` has its direction in the
+    artifact's frame).
     ``rng`` is the truth stream (placement, absolute and repeatability errors).
     ``survey_point_s`` is the tracker's time per surveyed target (a station's survey runs
     after its viewpoints, the scanner resting at the last one).
@@ -204,8 +206,16 @@ def build_motion(plan: dict, targets_world: dict[int, np.ndarray], rig: dict,
             T_agv = boxplus(T_agv_nom, err)
         for vi, vp in enumerate(st['viewpoints']):
             look = vp['look_at']
-            centre = targets_world[look] if isinstance(look, int) else look
-            T_des = viewpoint_pose(centre, vp['direction'], vp['up'], vp['offset_m'])
+            direction, up = vp['direction'], vp['up']
+            if isinstance(look, int):
+                centre, R_art = targets_world[look]
+                if vp['frame'] == 'artifact':
+                    direction, up = R_art @ direction, R_art @ up
+            else:
+                centre = look
+                if vp['frame'] == 'artifact' and vp.get('R_frame') is not None:
+                    direction, up = vp['R_frame'] @ direction, vp['R_frame'] @ up
+            T_des = viewpoint_pose(centre, direction, up, vp['offset_m'])
             if st['carrier'] == 'agv_robot':
                 cmd = invert(T_agv) @ T_des @ T_scanner_flange
                 key = (si, vi)

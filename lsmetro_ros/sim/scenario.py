@@ -375,17 +375,20 @@ def load_scenario(name_or_path) -> Scenario:
         rd.fail('instruments.tracker', 'a tracker instrument when stations are given')
 
     designs = rd.mapping(data, 'designs', required=False)
+    igps = _igps(rd, rd.mapping(data, 'igps', required=False))
+    frames = dict(stations)
+    if igps:
+        frames['igps'] = igps['T_world_igps']
     artifacts = []
     seen_ids: dict[int, str] = {}
     for i, a in enumerate(rd.items(data, 'artifacts', required=False)):
-        artifacts.append(_artifact(rd, a, f'artifacts[{i}]', designs, seen_ids))
+        artifacts.append(_artifact(rd, a, f'artifacts[{i}]', designs, seen_ids, frames))
     names = [a.name for a in artifacts]
     dup = {n for n in names if names.count(n) > 1}
     if dup:
         rd.fail('artifacts', 'unique artifact names', sorted(dup))
 
     rig = _rig(rd, rd.mapping(data, 'rig', required=False), seen_ids)
-    igps = _igps(rd, rd.mapping(data, 'igps', required=False))
     if igps and 'igps' not in instruments:
         rd.fail('instruments.igps', 'an igps instrument when an igps section is given')
     plan = _plan(rd, rd.mapping(data, 'plan'), stations, artifacts, seen_ids, instruments,
@@ -398,7 +401,7 @@ def load_scenario(name_or_path) -> Scenario:
         options=dict(data.get('options') or {}), raw=data)
 
 
-def _artifact(rd: _Reader, a, key, designs, seen_ids) -> Artifact:
+def _artifact(rd: _Reader, a, key, designs, seen_ids, frames) -> Artifact:
     if not isinstance(a, dict):
         rd.fail(key, 'an artifact mapping', a)
     name = rd.string(a, f'{key}.name')
@@ -416,6 +419,11 @@ def _artifact(rd: _Reader, a, key, designs, seen_ids) -> Artifact:
         a = _merge({k: v for k, v in d.items() if k != 'elements'}, a)
     typ = rd.string(a, f'{key}.type', default='fixture')
     T = rd.pose(a, f'{key}.pose')
+    frame = rd.string(a, f'{key}.frame', default='world')
+    if frame != 'world':
+        if frame not in frames:
+            rd.fail(f'{key}.frame', f'world or one of {sorted(frames)}', frame)
+        T = frames[frame] @ T
     kind_name = rd.string(a, f'{key}.kind', default='artifact_sphere', choices=list(KINDS))
     id_base = rd.integer(a, f'{key}.id_base', default=0, min=0)
     if not isinstance(elems_raw, list) or not elems_raw:
@@ -566,10 +574,25 @@ def _plan(rd: _Reader, plan, stations, artifacts, seen_ids, instruments, rig, ig
         st = rd.string(s, f'{k}.station')
         if st not in stations:
             rd.fail(f'{k}.station', f'one of the stations {sorted(stations)}', st)
-        out['survey'].append({'station': st,
-                              'targets': _targets(rd, s.get('targets'), f'{k}.targets',
-                                                  artifacts, seen_ids),
-                              'repeats': rd.integer(s, f'{k}.repeats', default=1, min=1)})
+        item = {'station': st, 'targets': [], 'probe': [],
+                'repeats': rd.integer(s, f'{k}.repeats', default=1, min=1)}
+        if s.get('targets') is not None:
+            item['targets'] = _targets(rd, s.get('targets'), f'{k}.targets', artifacts,
+                                       seen_ids)
+        if s.get('probe') is not None:  # SMR probing of spheres (iGPS paper eq. 4)
+            spheres = {e.id: e for a in artifacts for e in a.elements
+                       if e.type in ('ceramic_sphere', 'tooling_ball')}
+            probe = s['probe']
+            if not isinstance(probe, list) or not probe or any(
+                    i not in spheres for i in probe):
+                rd.fail(f'{k}.probe', f'a list of sphere ids from {sorted(spheres)}', probe)
+            item['probe'] = list(probe)
+            item['probe_points'] = rd.integer(s, f'{k}.probe_points', default=30, min=4)
+            item['smr_radius'] = rd.number(s, f'{k}.smr_diameter_m', default=0.0127,
+                                           positive=True) / 2
+        if not item['targets'] and not item['probe']:
+            rd.fail(k, 'targets or probe')
+        out['survey'].append(item)
     for i, s in enumerate(rd.items(plan, 'plan.agv_stations', required=False)):
         k = f'plan.agv_stations[{i}]'
         if not isinstance(s, dict):
@@ -604,11 +627,27 @@ def _plan(rd: _Reader, plan, stations, artifacts, seen_ids, instruments, rig, ig
             if not isinstance(v, dict):
                 rd.fail(vk, 'a viewpoint mapping {look_at, direction}', v)
             look = v.get('look_at')
-            if isinstance(look, int) and not isinstance(look, bool):
+            R_frame = None
+            if isinstance(look, dict):  # {artifact: name, xyz: [..]}: a point of an artifact
+                an = rd.string(look, f'{vk}.look_at.artifact')
+                arts = {a.name: a for a in artifacts}
+                if an not in arts:
+                    rd.fail(f'{vk}.look_at.artifact', f'one of {sorted(arts)}', an)
+                T_art = arts[an].T_world_artifact
+                look = (T_art @ np.append(rd.vector(look, f'{vk}.look_at.xyz'), 1.0))[:3]
+                R_frame = T_art[:3, :3]
+                if v.get('frame', 'world') not in ('world', 'artifact'):
+                    rd.fail(f'{vk}.frame', 'world or artifact', v.get('frame'))
+            elif isinstance(look, int) and not isinstance(look, bool):
                 if look not in elements:
                     rd.fail(f'{vk}.look_at', 'a target id of the scenario', look)
+                if v.get('frame') == 'artifact' and elements[look] is None:
+                    rd.fail(f'{vk}.frame', 'world for a hole (holes carry their own normal)')
+            elif v.get('frame', 'world') != 'world':
+                rd.fail(f'{vk}.frame', 'world when look_at is a world point', v.get('frame'))
             elif not (isinstance(look, list) and len(look) == 3):
-                rd.fail(f'{vk}.look_at', 'a target id or a world point [x, y, z]', look)
+                rd.fail(f'{vk}.look_at', 'a target id, a world point [x, y, z] or '
+                        '{artifact: name, xyz: [x, y, z]}', look)
             else:
                 look = rd.vector(v, f'{vk}.look_at')
             entry['viewpoints'].append({
@@ -617,6 +656,9 @@ def _plan(rd: _Reader, plan, stations, artifacts, seen_ids, instruments, rig, ig
                 'direction': rd.vector(v, f'{vk}.direction', default=[0, 0, 1], unit=True),
                 'up': rd.vector(v, f'{vk}.up', default=[1, 0, 0], unit=True),
                 'offset_m': rd.number(v, f'{vk}.offset_m', default=0.0),
+                'frame': rd.string(v, f'{vk}.frame', default='world',
+                                   choices=['world', 'artifact']),
+                'R_frame': R_frame,
                 'scans': rd.integer(v, f'{vk}.scans', default=1, min=1),
             })
         out['stations'].append(entry)
