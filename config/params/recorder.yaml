@@ -6,5 +6,6 @@
     # topics: ['/clock']        # topics to record; unset or empty = every topic discovered
     exclude: ['/rosout', '/parameter_events']
     timestamp: header           # 'header' (header.stamp / clock value) or 'receive'
+    compression: zstd           # MCAP chunk compression: zstd or none
     depth: 1000                 # subscription queue depth (messages)
     discovery_period: 0.5       # s (wall), how often new topics are looked for

@@ -31,7 +31,8 @@ from lsmetro_ros.errors import InputError, LsmetroError
 INSTRUMENTS = ('laser_tracker', 'igps', 'scanner', 'agv_robot')
 
 #: ``--golden``: a short plan and thin clouds, so that a bag stays well under 2 MB.
-GOLDEN = {'end_time': 60.0, 'max_points': 400, 'clock_period': 0.1, 'grid_spacing': None}
+GOLDEN = {'end_time': None, 'max_points': 400, 'clock_period': 1.0, 'grid_spacing': None,
+          'diagnostics_period': 30.0}
 
 
 class SimulationError(LsmetroError):
@@ -57,9 +58,12 @@ def register(sub) -> None:
     p.add_argument('--clock-period', type=float, default=None, metavar='S',
                    help='sim time between /clock ticks (default 0.1 s; events keep exact stamps)')
     p.add_argument('--golden', action='store_true',
-                   help=f'small golden bag: --end-time {GOLDEN["end_time"]:g} --max-points '
-                        f'{GOLDEN["max_points"]} --clock-period {GOLDEN["clock_period"]:g} '
-                        '(explicit options win)')
+                   help=f'small golden bag: --max-points {GOLDEN["max_points"]} '
+                        f'--clock-period {GOLDEN["clock_period"]:g} --diagnostics-period '
+                        f'{GOLDEN["diagnostics_period"]:g} (explicit options win; shorten '
+                        'the plan with --end-time)')
+    p.add_argument('--diagnostics-period', type=float, default=None, metavar='S',
+                   help='sim seconds between /diagnostics of the instruments (default 1)')
     p.add_argument('--timeout', type=float, default=120.0,
                    help='wall seconds without progress before giving up (default 120)')
     p.add_argument('--force', action='store_true', help='overwrite a non-empty BAG_DIR')
@@ -69,7 +73,8 @@ def register(sub) -> None:
 
 def run(args) -> int:
     opts = dict(end_time=args.end_time, max_points=args.max_points,
-                clock_period=args.clock_period, grid_spacing=args.grid_spacing)
+                clock_period=args.clock_period, grid_spacing=args.grid_spacing,
+                diagnostics_period=args.diagnostics_period)
     if args.golden:
         opts = {k: (GOLDEN[k] if v is None else v) for k, v in opts.items()}
     result = simulate(args.scenario, args.out, seed=args.seed, rate=args.rate,
@@ -101,8 +106,8 @@ def prepare_out(out, *, force: bool) -> Path:
 def simulate(scenario: str, out, *, seed: int = 0, rate: float = 50.0,
              end_time: float | None = None, max_points: int | None = None, decimate: int = 1,
              grid_spacing: float | None = None, clock_period: float | None = None,
-             force: bool = False, timeout_s: float = 120.0, progress: bool = True,
-             cell=None) -> dict[str, Any]:
+             diagnostics_period: float | None = None, force: bool = False,
+             timeout_s: float = 120.0, progress: bool = True, cell=None) -> dict[str, Any]:
     """Run the composed graph and write the bag and its truth files; returns a summary dict
     (``bag``, ``messages``, ``counts``, ``sim_duration_s``, ``wall_s``, ``speedup``)."""
     from lsmetro_ros.nodes import _common as C
@@ -119,16 +124,17 @@ def simulate(scenario: str, out, *, seed: int = 0, rate: float = 50.0,
         f'{time.monotonic() - t_build:.1f} s')
     summary = _run_graph(cell, out, scenario=scenario, seed=seed, rate=rate, end_time=end_time,
                          max_points=max_points, grid_spacing=grid_spacing, decimate=decimate,
-                         clock_period=clock_period, timeout_s=timeout_s, log=log)
+                         clock_period=clock_period, diagnostics_period=diagnostics_period,
+                         timeout_s=timeout_s, log=log)
     write_truth_files(cell, out, scenario=scenario, seed=seed)
     return summary
 
 
 def _run_graph(cell, out: Path, *, scenario, seed, rate, end_time, max_points, grid_spacing,
-               decimate, clock_period, timeout_s, log) -> dict[str, Any]:
+               decimate, clock_period, diagnostics_period, timeout_s,
+               log) -> dict[str, Any]:
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
     from lsmetro_ros.nodes.agv_robot import AgvRobotNode
@@ -146,7 +152,8 @@ def _run_graph(cell, out: Path, *, scenario, seed, rate, end_time, max_points, g
     nodes = []
     try:
         common = dict(scenario=str(scenario), seed=int(seed), use_sim_time=True,
-                      end_time=float(end_time or 0.0))
+                      end_time=float(end_time or 0.0),
+                      diagnostics_period=float(diagnostics_period or 1.0))
         instruments = []
         for cls in (LaserTrackerNode, IgpsNode, ScannerNode, AgvRobotNode):
             extra = {}
@@ -177,7 +184,7 @@ def _run_graph(cell, out: Path, *, scenario, seed, rate, end_time, max_points, g
             output=str(out), topics=sorted(set(expected) | {'/diagnostics'}),
             use_sim_time=True, timestamp='header'))
         nodes.append(recorder)
-        executor = SingleThreadedExecutor(context=context)
+        executor = _executor(context)
         for n in nodes:
             executor.add_node(n)
         total = sum(expected.values())
@@ -199,18 +206,33 @@ def _run_graph(cell, out: Path, *, scenario, seed, rate, end_time, max_points, g
                                       f'{", ".join(sorted(set(missing)))} within {timeout_s} s')
         log(f'simulate: discovery done in {time.monotonic() - t0:.1f} s')
 
+        # run: the clock follows rate x wall time, but never gets more than `window`
+        # messages ahead of the recorder (one thread: a burst would overflow the DDS queues)
         t_start = time.monotonic()
-        clock.start()
+        window = 100
         last_progress, last_count, last_change = 0.0, -1, time.monotonic()
         while True:
-            executor.spin_once(timeout_sec=0.01)
             counts = recorder.counts
             got = sum(min(counts.get(t, 0), n) for t, n in expected.items())
             now = time.monotonic()
-            if got != last_count:
-                last_count, last_change = got, now
             if got >= total:
                 break
+            sent = clock.ticks_published + sum(n.diag.counters.get('published', 0)
+                                               for n in instruments)
+            if sent - got < window and not clock.done:
+                due_ns = int((now - t_start) * rate * 1e9)
+                if clock.publish_due(due_ns, max_ticks=1) == 0:
+                    executor.spin_once(timeout_sec=0.002)
+            else:
+                executor.spin_once(timeout_sec=0.01)
+            # drain what is ready without blocking
+            for _ in range(50):
+                before = sum(recorder.counts.values())
+                executor.spin_once(timeout_sec=0)
+                if sum(recorder.counts.values()) == before:
+                    break
+            if got != last_count:
+                last_count, last_change = got, now
             if now - last_change > timeout_s:
                 short = {t: f'{counts.get(t, 0)}/{n}' for t, n in expected.items()
                          if counts.get(t, 0) < n}
@@ -242,6 +264,23 @@ def _run_graph(cell, out: Path, *, scenario, seed, rate, end_time, max_points, g
                 n.close()
             n.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+def _executor(context):
+    """rclpy's C++ EventsExecutor (much less overhead per callback) where it works, else the
+    SingleThreadedExecutor; LSMETRO_EXECUTOR=single forces the latter."""
+    import os
+
+    from rclpy.executors import SingleThreadedExecutor
+
+    if os.environ.get('LSMETRO_EXECUTOR', 'events') == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor(context=context)
+        except (ImportError, AttributeError, RuntimeError):
+            pass
+    return SingleThreadedExecutor(context=context)
 
 
 def write_truth_files(cell, out: Path, *, scenario: str, seed: int) -> None:

@@ -50,19 +50,26 @@ class BagWriter:
             w.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
             w.write_raw('/clock', t_ns, cdr_bytes)
 
-    ``bag_dir`` must not exist (rosbags never overwrites).
+    ``bag_dir`` must not exist (rosbags never overwrites).  ``compression='zstd'`` compresses
+    the MCAP chunks (storage-level, as ``ros2 bag record --storage-preset-profile zstd_fast``;
+    every MCAP reader decompresses it transparently); ``'none'`` writes them plain.
     """
 
-    def __init__(self, bag_dir, *, custom_data: dict[str, str] | None = None):
-        from rosbags.rosbag2 import StoragePlugin, Writer
+    def __init__(self, bag_dir, *, compression: str = 'none',
+                 custom_data: dict[str, str] | None = None):
+        from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
         from rosbags.rosbag2.errors import WriterError
 
         self.path = Path(bag_dir)
+        if compression not in ('none', 'zstd'):
+            raise InputError('compression', "'none' or 'zstd'", repr(compression))
         try:
             self._writer = Writer(self.path, version=BAG_VERSION,
                                   storage_plugin=StoragePlugin.MCAP)
         except WriterError as e:
             raise FileFormatError(self.path, str(e)) from None
+        if compression == 'zstd':
+            self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         for k, v in (custom_data or {}).items():
             self._writer.set_custom_data(str(k), str(v))
         self._conns: dict[str, Any] = {}

@@ -13,6 +13,7 @@ Parameters (config/params/recorder.yaml):
 * ``timestamp`` (str, ``'header'``): bag timestamp of a message: ``'header'`` uses its
   ``header.stamp`` (``/clock``: its clock value), falling back to the receive time for
   headerless types; ``'receive'`` always uses the receive time (node clock, sim time).
+* ``compression`` (str, ``'zstd'``): MCAP chunk compression, ``'zstd'`` or ``'none'``.
 * ``depth`` (int, 1000): subscription queue depth.
 * ``discovery_period`` (float, 0.5 s wall): how often new topics are looked for.
 """
@@ -43,7 +44,7 @@ class RecorderNode(Node):
         p = C.declare_params(self, {
             'output': 'bag', 'topics': Parameter.Type.STRING_ARRAY,
             'exclude': ['/rosout', '/parameter_events'], 'timestamp': 'header',
-            'depth': 1000, 'discovery_period': 0.5,
+            'depth': 1000, 'discovery_period': 0.5, 'compression': 'zstd',
         })
         if p['timestamp'] not in ('header', 'receive'):
             raise ValueError(f"recorder: timestamp must be 'header' or 'receive', "
@@ -53,7 +54,7 @@ class RecorderNode(Node):
         self.use_header = p['timestamp'] == 'header'
         self.depth = int(p['depth'])
         self._ts = typestore()
-        self.writer = BagWriter(p['output']).open()
+        self.writer = BagWriter(p['output'], compression=p['compression']).open()
         self.output = self.writer.path
         self._subs: dict[str, object] = {}
         self._stamped: dict[str, bool] = {}

@@ -75,18 +75,28 @@ class SimClockNode(Node):
     def _on_timer(self) -> None:
         if self._wall0 is None or self.done:
             return
-        due_ns = self.start_ns + int((time.monotonic() - self._wall0) * self.rate * _NS)
+        self.publish_due(self.start_ns + int((time.monotonic() - self._wall0) * self.rate * _NS))
+
+    def publish_due(self, due_ns: int, *, max_ticks: int | None = None) -> int:
+        """Publish the ticks up to sim time ``due_ns`` (at most ``max_ticks``); returns how
+        many were published.  The wall timer calls it; a driver (``lsmetro simulate``, which
+        paces the clock by what the recorder has received) may call it instead."""
+        if self.done:
+            return 0
         if self.end_ns is not None:
             due_ns = min(due_ns, self.end_ns)
-        while self.tick_ns(self.next_tick) <= due_ns:
+        n = 0
+        while self.tick_ns(self.next_tick) <= due_ns and (max_ticks is None or n < max_ticks):
             self._pub.publish(self._ClockMsg(clock=_stamp(self.tick_ns(self.next_tick))))
             self.next_tick += 1
             self.ticks_published += 1
+            n += 1
             if self.end_ns is not None and self.tick_ns(self.next_tick) > self.end_ns:
                 self.done = True
                 self.diag.set(C.Diagnostics.OK, 'end_time reached, clock stopped')
                 self.get_logger().info(f'end_time reached after {self.ticks_published} ticks')
                 break
+        return n
 
     def _publish_diag(self) -> None:
         self.diag.values.update({
