@@ -345,28 +345,27 @@ def fuse_gcps(meas: Measurements, keep, T_world_tracker):
 def fit_station(points_tracker, cov_tracker, X_world, cov_world=None, *, weighted=True):
     """``T_world_tracker`` fitted to world GCPs, with its 6x6 covariance (REP 103, world).
 
-    Covariance of the (weighted) fit from the point covariances ``R C R^T + C_world``
-    (first order; the correlation of fused GCPs with the station's own points is ignored).
+    points_tracker (n, 3) m and cov_tracker (n, 3, 3) m^2: the station's measurements;
+    X_world (n, 3): the GCPs, with optional cov_world (n, 3, 3).  ``weighted`` uses the
+    scalar weights 1 / trace(C) (Umeyama takes scalar weights).  The covariance is the
+    first-order sandwich ``A^-1 B A^-1`` of that estimator with the point covariances
+    ``R C R^T + C_world`` (the correlation of fused GCPs with the station's own points is
+    ignored).
     """
-    Cw = cov_tracker.copy()
-    w = 1.0 / np.trace(cov_tracker, axis1=1, axis2=2) if weighted else None
+    w = (1.0 / np.trace(cov_tracker, axis1=1, axis2=2) if weighted
+         else np.ones(len(points_tracker)))
     T = rigid_transform(points_tracker, X_world, weights=w)
     R = T[:3, :3]
-    Ctot = R @ Cw @ R.T + (0.0 if cov_world is None else cov_world)
+    Ctot = R @ cov_tracker @ R.T + (0.0 if cov_world is None else cov_world)
     Rp = points_tracker @ R.T
     J = np.zeros((len(Rp), 3, 6))
     J[:, :, :3] = np.eye(3)
     for n in range(len(Rp)):
         J[n, :, 3:] = -skew(Rp[n])
-    if weighted:
-        Wn = np.linalg.inv(Ctot)
-        info = np.einsum('nai,nab,nbj->ij', J, Wn, J)
-        cov = np.linalg.inv(info)
-    else:
-        A = np.einsum('nai,naj->ij', J, J)
-        B = np.einsum('nai,nab,nbj->ij', J, Ctot, J)
-        Ai = np.linalg.inv(A)
-        cov = Ai @ B @ Ai
+    A = np.einsum('n,nai,naj->ij', w, J, J)
+    B = np.einsum('n,nai,nab,nbj->ij', w * w, J, Ctot, J)
+    Ai = np.linalg.inv(A)
+    cov = Ai @ B @ Ai
     return T, 0.5 * (cov + cov.T)
 
 
@@ -550,7 +549,7 @@ def method_rlshs(meas: Measurements, keep, bars: nw.Bars, members, T0, X0, CX0=N
 
 
 def method_lsmetro(meas: Measurements, keep, bars: nw.Bars, T0, X0, *, datum='station1',
-                   bar_mode='observation', robust=None, snooping=True, alpha=0.001,
+                   bar_mode='observation', robust=None, snooping=True, alpha=None,
                    progress=None) -> MethodResult:
     """The full weighted bundle (:func:`lsmetro_ros.core.network.adjust_bundle`)."""
     obs = meas.obs.copy()
@@ -654,7 +653,7 @@ def build_field(meas: Measurements, calibrations: list[BarCalibration], *,
                 methods: tuple[str, ...] | None = None, truth=None,
                 bar_k_sigma: float = 4.0, bar_tolerance_m: float | None = None,
                 bar_mode: str = 'observation', robust: str | None = None,
-                snooping: bool = True, alpha: float = 0.001, range_only: bool = False,
+                snooping: bool = True, alpha: float | None = None, range_only: bool = False,
                 progress: Callable[[str], None] | None = None) -> FieldBuild:
     """Run steps 1-6 and every method in ``methods`` (default: all four).
 

@@ -209,89 +209,136 @@ class _SchurSystem:
     """Normal equations split into stations (block diagonal) and GCP groups (eliminated).
 
     Parameter order: free stations (6 each, in ``free`` order), then all GCPs (3 each).
+    The GCP part is block diagonal with one dense block per group of GCPs joined by bars;
+    the blocks are inverted in batches of equal size.  The station-GCP coupling is held as
+    (station, group) blocks; ``Kt = N_sx N_xx^-1`` is a scipy.sparse matrix (6F, 3N); the
+    reduced station system ``N_ss - Kt N_xs`` is dense (6F, 6F) and Cholesky-factored.
     """
 
-    def __init__(self, Nss, Nxx_diag, bar_blocks, Nsx, bs, bx, groups, gcp_names):
-        self.nf = Nss.shape[0] // 6
-        self.ng = Nxx_diag.shape[0]
-        n3 = 3 * self.ng
-        # GCP block matrix (sparse): diagonal blocks + bar coupling blocks
-        rows, cols, vals = [], [], []
-        bi = np.arange(3)
-        gi = np.repeat(np.arange(self.ng), 9)
-        rr = (3 * gi + np.tile(np.repeat(bi, 3), self.ng))
-        cc = (3 * gi + np.tile(np.tile(bi, 3), self.ng))
-        rows.append(rr)
-        cols.append(cc)
-        vals.append(Nxx_diag.reshape(-1))
-        for (i, j, blk) in bar_blocks:
-            k = len(i)
-            ii = np.repeat(i, 9)
-            jj = np.repeat(j, 9)
-            r9 = np.tile(np.repeat(bi, 3), k)
-            c9 = np.tile(np.tile(bi, 3), k)
-            rows += [3 * ii + r9, 3 * jj + r9]
-            cols += [3 * jj + c9, 3 * ii + c9]
-            vals += [blk.reshape(-1), np.transpose(blk, (0, 2, 1)).reshape(-1)]
-        Nxx = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                            shape=(n3, n3))
-        # invert the GCP groups
-        inv_rows, inv_cols, inv_vals = [], [], []
-        self.Ninv_diag = np.zeros((self.ng, 3, 3))
+    def __init__(self, Nss, Nxx_diag, bar_blocks, pair_slot, pair_gcp, pair_blk, bs, bx,
+                 groups, gcp_names):
+        self.nf = F = Nss.shape[0] // 6
+        self.ng = N = Nxx_diag.shape[0]
+        _, groups = np.unique(groups, return_inverse=True)
         sizes = np.bincount(groups)
-        single = np.flatnonzero(sizes[groups] == 1)
-        if single.size:
-            blocks = Nxx_diag[single]
-            try:
-                np.linalg.cholesky(blocks)
-            except np.linalg.LinAlgError:
-                bad = [gcp_names[i] for i in single
-                       if np.linalg.eigvalsh(Nxx_diag[i]).min() <= 0][:5]
-                raise DegenerateError(f'GCP(s) {bad} not determined by the observations '
-                                      '(seen from fewer than 2 directions?)') from None
-            inv = np.linalg.inv(blocks)
-            self.Ninv_diag[single] = inv
-            k = single.size
-            inv_rows.append(3 * np.repeat(single, 9) + np.tile(np.repeat(bi, 3), k))
-            inv_cols.append(3 * np.repeat(single, 9) + np.tile(np.tile(bi, 3), k))
-            inv_vals.append(inv.reshape(-1))
         order = np.argsort(groups, kind='stable')
-        bounds = np.cumsum(np.concatenate([[0], sizes]))
-        for g in np.flatnonzero(sizes > 1):
-            members = order[bounds[g]:bounds[g + 1]]
-            idx = (3 * members[:, None] + bi).reshape(-1)
-            blk = Nxx[idx][:, idx].toarray()
+        starts = np.concatenate([[0], np.cumsum(sizes)])
+        local = np.empty(N, dtype=np.int64)
+        local[order] = np.arange(N) - starts[groups[order]]
+        self.group, self.local = groups, local
+        ng = sizes.size
+        gpos = np.empty(ng, dtype=np.int64)
+        gclass = np.empty(ng, dtype=np.int64)
+        self.classes = []
+        for c, sz in enumerate(np.unique(sizes)):
+            gs = np.flatnonzero(sizes == sz)
+            gpos[gs] = np.arange(gs.size)
+            gclass[gs] = c
+            members = np.stack([order[starts[g]:starts[g] + sz] for g in gs])  # (n, sz)
+            self.classes.append({'size': int(sz), 'groups': gs, 'members': members,
+                                 'D': np.zeros((gs.size, 3 * sz, 3 * sz))})
+        self.gpos, self.gclass = gpos, gclass
+        ar3 = np.arange(3)
+        cls = gclass[groups]
+        for c, cl in enumerate(self.classes):
+            sel = np.flatnonzero(cls == c)
+            gp = gpos[groups[sel]]
+            i3 = 3 * local[sel][:, None] + ar3
+            cl['D'][gp[:, None, None], i3[:, :, None], i3[:, None, :]] += Nxx_diag[sel]
+        for (bi_, bj_, blk) in bar_blocks:
+            for c, cl in enumerate(self.classes):
+                sel = np.flatnonzero(cls[bi_] == c)
+                if not sel.size:
+                    continue
+                gp = gpos[groups[bi_[sel]]]
+                ii = 3 * local[bi_[sel]][:, None] + ar3
+                jj = 3 * local[bj_[sel]][:, None] + ar3
+                np.add.at(cl['D'], (gp[:, None, None], ii[:, :, None], jj[:, None, :]),
+                          blk[sel])
+                np.add.at(cl['D'], (gp[:, None, None], jj[:, :, None], ii[:, None, :]),
+                          np.transpose(blk[sel], (0, 2, 1)))
+        self.Ninv_diag = np.zeros((N, 3, 3))
+        for cl in self.classes:
+            D = cl['D']
             try:
-                c = scipy.linalg.cho_factor(blk)
+                np.linalg.cholesky(D)
             except np.linalg.LinAlgError:
-                raise DegenerateError(
-                    f'GCPs {[gcp_names[i] for i in members]} (one bar group) are not '
-                    'determined by the observations') from None
-            inv = scipy.linalg.cho_solve(c, np.eye(idx.size))
-            m = members.size
-            self.Ninv_diag[members] = inv.reshape(m, 3, m, 3)[np.arange(m), :, np.arange(m), :]
-            inv_rows.append(np.repeat(idx, idx.size))
-            inv_cols.append(np.tile(idx, idx.size))
-            inv_vals.append(inv.reshape(-1))
-        self.Ninv = sp.csr_matrix((np.concatenate(inv_vals),
-                                   (np.concatenate(inv_rows), np.concatenate(inv_cols))),
-                                  shape=(n3, n3))
-        self.Nsx = Nsx.tocsr()
-        self.Kt = (self.Nsx @ self.Ninv).tocsr()  # (6F, 3N) = Nsx Nxx^-1
-        Sred = Nss - (self.Kt @ self.Nsx.T).toarray()
+                bad = [n for n in range(D.shape[0])
+                       if np.linalg.eigvalsh(D[n]).min() <= 1e-12 * np.abs(D[n]).max()]
+                names = [gcp_names[i] for i in cl['members'][bad[0] if bad else 0]]
+                raise DegenerateError(f'GCP(s) {names} not determined by the observations '
+                                      '(seen from too few stations or directions)') from None
+            cl['Ninv'] = inv = np.linalg.inv(D)
+            sz = cl['size']
+            inv4 = inv.reshape(-1, sz, 3, sz, 3)
+            ll = np.arange(sz)
+            self.Ninv_diag[cl['members']] = np.transpose(inv4[:, ll, :, ll, :], (1, 0, 2, 3))
+        # station-group coupling blocks and Kt = Nsx Nxx^-1 (sparse)
+        kr, kc, kv = [], [], []
+        self.pairs = []
+        for c, cl in enumerate(self.classes):
+            sel = np.flatnonzero(cls[pair_gcp] == c)
+            if not sel.size:
+                continue
+            sz = cl['size']
+            gp = gpos[groups[pair_gcp[sel]]]
+            key = pair_slot[sel] * (cl['groups'].size + 1) + gp
+            ukey, kinv = np.unique(key, return_inverse=True)
+            Nsg = np.zeros((ukey.size, 6, 3 * sz))
+            cols = 3 * local[pair_gcp[sel]][:, None] + ar3
+            np.add.at(Nsg, (kinv[:, None, None], np.arange(6)[None, :, None],
+                            cols[:, None, :]), pair_blk[sel])
+            kslot = ukey // (cl['groups'].size + 1)
+            kgp = ukey % (cl['groups'].size + 1)
+            Ktg = Nsg @ cl['Ninv'][kgp]
+            self.pairs.append((c, kslot, kgp, Nsg, Ktg))
+            gcols = (3 * cl['members'][kgp][:, :, None] + ar3).reshape(ukey.size, 3 * sz)
+            rows = 6 * kslot[:, None] + np.arange(6)
+            kr.append(np.broadcast_to(rows[:, :, None], Ktg.shape).reshape(-1))
+            kc.append(np.broadcast_to(gcols[:, None, :], Ktg.shape).reshape(-1))
+            kv.append(Ktg.reshape(-1))
+        if kr:
+            self.Kt = sp.csr_matrix((np.concatenate(kv), (np.concatenate(kr),
+                                                         np.concatenate(kc))),
+                                    shape=(6 * F, 3 * N))
+        else:
+            self.Kt = sp.csr_matrix((6 * F, 3 * N))
+        Sred = np.array(Nss, dtype=np.float64)
+        for (_c, kslot, kgp, Nsg, Ktg) in self.pairs:
+            o = np.argsort(kgp, kind='stable')
+            bounds = np.flatnonzero(np.diff(np.concatenate([[-1], kgp[o], [-2]])))
+            for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+                idx = o[a:b]
+                A = Ktg[idx].reshape(-1, Ktg.shape[2])
+                B = Nsg[idx].reshape(-1, Nsg.shape[2])
+                rr = (6 * kslot[idx][:, None] + np.arange(6)).reshape(-1)
+                Sred[np.ix_(rr, rr)] -= A @ B.T
         self.Sred = 0.5 * (Sred + Sred.T)
-        if self.nf:
+        if F:
             try:
                 self.cho = scipy.linalg.cho_factor(self.Sred)
             except np.linalg.LinAlgError:
                 raise DegenerateError('station poses are not determined (a station sees too '
                                       'few GCPs, or they are collinear)') from None
         self.bs, self.bx = bs, bx
-        self._Qss = None
+
+    def _ninv_apply(self, bx):
+        """Nxx^-1 bx for bx (3N,) or (3N, m)."""
+        b = np.asarray(bx, dtype=np.float64)
+        vec = b.ndim == 1
+        b2 = b.reshape(self.ng, 3, -1)
+        out = np.zeros_like(b2)
+        for cl in self.classes:
+            m = cl['members']
+            g = b2[m].reshape(m.shape[0], 3 * cl['size'], -1)
+            r = cl['Ninv'] @ g
+            out[m] = r.reshape(m.shape[0], cl['size'], 3, -1)
+        out = out.reshape(3 * self.ng, -1)
+        return out[:, 0] if vec else out
 
     def solve(self, bs, bx):
         """Solve N [ds; dx] = [bs; bx] (bs (6F,) or (6F, m), bx (3N,) or (3N, m))."""
-        tmp = self.Ninv @ bx
+        tmp = self._ninv_apply(bx)
         if self.nf:
             ds = scipy.linalg.cho_solve(self.cho, bs - self.Kt @ bx)
             dx = tmp - self.Kt.T @ ds
@@ -307,10 +354,9 @@ class _SchurSystem:
         """Qss (6F, 6F) dense, Qxs (3N, 6F) dense, Qxx diagonal blocks (N, 3, 3)."""
         if self.nf:
             Qss = scipy.linalg.cho_solve(self.cho, np.eye(6 * self.nf))
-            KtD = self.Kt.toarray()
-            Qxs = -(KtD.T @ Qss)
+            Qxs = -np.asarray(self.Kt.T @ Qss)
             A = Qxs.reshape(self.ng, 3, 6 * self.nf)
-            B = KtD.T.reshape(self.ng, 3, 6 * self.nf)
+            B = self.Kt.T.toarray().reshape(self.ng, 3, 6 * self.nf)
             Qxx = self.Ninv_diag - np.einsum('nak,nbk->nab', A, B)
         else:
             Qss = np.zeros((0, 0))
@@ -319,20 +365,23 @@ class _SchurSystem:
         return Qss, Qxs, 0.5 * (Qxx + np.transpose(Qxx, (0, 2, 1)))
 
     def gcp_cross(self, i, j, Qss, Qxs):
-        """(K, 3, 3) covariance blocks Q(X_i, X_j) for index arrays i, j."""
-        bi = np.arange(3)
-        rows = (3 * np.asarray(i)[:, None] + bi)
-        cols = (3 * np.asarray(j)[:, None] + bi)
-        out = np.zeros((len(i), 3, 3))
-        for a in range(3):
-            for b in range(3):
-                out[:, a, b] = np.asarray(self.Ninv[rows[:, a], cols[:, b]]).reshape(-1)
+        """(K, 3, 3) covariance blocks Q(X_i, X_j) for GCP index arrays i, j (same groups)."""
+        i = np.asarray(i, dtype=np.int64)
+        j = np.asarray(j, dtype=np.int64)
+        out = np.zeros((i.size, 3, 3))
+        for c, cl in enumerate(self.classes):
+            sel = np.flatnonzero(self.gclass[self.group[i]] == c)
+            if not sel.size:
+                continue
+            gp = self.gpos[self.group[i[sel]]]
+            ii = 3 * self.local[i[sel]][:, None] + np.arange(3)
+            jj = 3 * self.local[j[sel]][:, None] + np.arange(3)
+            out[sel] = cl['Ninv'][gp[:, None, None], ii[:, :, None], jj[:, None, :]]
         if self.nf:
-            # + K_i Qss K_j^T with K = Nxx^-1 Nxs and Qxs = -K Qss:  - Qxs_i Kt[:, j]
-            KtD = self.Kt.toarray()
-            Kj = np.transpose(KtD[:, cols], (1, 0, 2))  # (K, 6F, 3)
-            Qi = Qxs.reshape(self.ng, 3, -1)[np.asarray(i)]
-            out -= np.einsum('nak,nkb->nab', Qi, Kj)
+            cols = (3 * j[:, None] + np.arange(3)).reshape(-1)
+            Kj = self.Kt[:, cols].toarray().reshape(-1, i.size, 3)  # (6F, K, 3)
+            Qi = Qxs.reshape(self.ng, 3, -1)[i]                      # (K, 3, 6F)
+            out -= np.einsum('nak,knb->nab', Qi, Kj)
         return out
 
 
@@ -345,7 +394,6 @@ def _build_system(T, X, obs, bars, w_obs, w_bar, free, gcp_names, bars_as_obs=Tr
     v[:, 1:] = _wrap(v[:, 1:])
     W = w_obs
     Wv = W * v
-    # station blocks
     slot = -np.ones(S, dtype=np.int64)
     slot[free] = np.arange(len(free))
     sk = slot[obs.station]
@@ -355,17 +403,11 @@ def _build_system(T, X, obs, bars, w_obs, w_bar, free, gcp_names, bars_as_obs=Tr
     bs = np.zeros((len(free), 6))
     np.add.at(bs, sk[on], np.einsum('mai,ma->mi', Js[on], Wv[on]))
     Nss = scipy.linalg.block_diag(*Nss_blocks) if len(free) else np.zeros((0, 0))
-    # GCP diagonal blocks
     Nxx = np.zeros((N, 3, 3))
     np.add.at(Nxx, obs.gcp, np.einsum('mai,ma,maj->mij', Jx, W, Jx))
     bx = np.zeros((N, 3))
     np.add.at(bx, obs.gcp, np.einsum('mai,ma->mi', Jx, Wv))
-    # station-GCP blocks
     blk = np.einsum('mai,ma,maj->mij', Js[on], W[on], Jx[on])  # (M', 6, 3)
-    k = int(on.sum())
-    r = (6 * np.repeat(sk[on], 18) + np.tile(np.repeat(np.arange(6), 3), k))
-    c = (3 * np.repeat(obs.gcp[on], 18) + np.tile(np.tile(np.arange(3), 6), k))
-    Nsx = sp.coo_matrix((blk.reshape(-1), (r, c)), shape=(6 * len(free), 3 * N))
     bar_blocks = []
     vb = np.zeros(0)
     if len(bars) and bars_as_obs:
@@ -378,8 +420,8 @@ def _build_system(T, X, obs, bars, w_obs, w_bar, free, gcp_names, bars_as_obs=Tr
         np.add.at(bx, bars.j, -u * (w_bar * vb)[:, None])
         bar_blocks.append((bars.i, bars.j, -uu))
     groups = _groups(N, bars)
-    system = _SchurSystem(Nss, Nxx, bar_blocks, Nsx, bs.reshape(-1), bx.reshape(-1), groups,
-                          gcp_names)
+    system = _SchurSystem(Nss, Nxx, bar_blocks, sk[on], obs.gcp[on], blk, bs.reshape(-1),
+                          bx.reshape(-1), groups, gcp_names)
     return system, v, vb, (rae, Js, Jx)
 
 
@@ -447,7 +489,8 @@ def _huber(v_std, k):
 def adjust_bundle(obs: TrackerObservations, bars: Bars, T0_world_tracker, X0_world, *,
                   datum: str = 'station1', bar_mode: str = 'observation',
                   robust: str | None = None, huber_k: float = 2.0,
-                  snooping: bool = True, alpha: float = 0.001, max_removals: int | None = None,
+                  snooping: bool = True, alpha: float | None = None,
+                  max_removals: int | None = None,
                   chi2_alpha: float = 0.05, max_iter: int = 30, tol: float = 1e-12,
                   reference_X=None, gcp_names=None, station_names=None,
                   progress=None) -> BundleResult:
@@ -466,7 +509,9 @@ def adjust_bundle(obs: TrackerObservations, bars: Bars, T0_world_tracker, X0_wor
         (exact, Lagrange multipliers as RLSHS eq. 42-44).
     robust : None or ``'huber'`` (IRLS on standardised residuals, threshold ``huber_k``).
     snooping : Baarda data snooping: remove the scalar observation with the largest |w| while
-        it exceeds the two-sided normal quantile of ``alpha``; repeat (at most
+        it exceeds the two-sided normal quantile of ``alpha`` (per test; default None: a
+        family-wise 5 % over all n observations, ``alpha = 0.05 / n``, so that a clean
+        network of any size rarely loses a good observation); repeat (at most
         ``max_removals``, default 10 % of the observations).
     """
     if datum not in ('station1', 'free'):
@@ -487,6 +532,8 @@ def adjust_bundle(obs: TrackerObservations, bars: Bars, T0_world_tracker, X0_wor
     obs = obs.copy()
     if bar_mode == 'constraint' and len(bars):
         bars = subset_bars(bars, independent_bars(bars, X0))
+    if alpha is None:
+        alpha = 0.05 / max(int(obs.use.sum()), 1)
     crit = float(_norm.ppf(1.0 - alpha / 2.0))
     max_removals = int(0.1 * obs.use.sum()) if max_removals is None else max_removals
     removed: list[dict] = []
@@ -509,7 +556,7 @@ def adjust_bundle(obs: TrackerObservations, bars: Bars, T0_world_tracker, X0_wor
                         'index': int(m), 'w': float(res.w[m, c]),
                         'residual': float(res.residuals[m, c]),
                         'reason': f'|w| = {abs(res.w[m, c]):.1f} > {crit:.2f} '
-                                  f'(Baarda, alpha {alpha})'})
+                                  f'(Baarda w-test, alpha {alpha:.2g})'})
         if progress:
             progress(f'data snooping: removed {OBS_NAMES[c]} of GCP {gcp_names[obs.gcp[m]]} '
                      f'from {station_names[obs.station[m]]} (w = {res.w[m, c]:.1f})')

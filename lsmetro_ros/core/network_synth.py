@@ -46,13 +46,16 @@ def make_network(*, stations: int = 4, gcps: int = 40, per_bar: int = 8,
                  size=(14.0, 6.0, 3.0), bar_length: float = 1.0,
                  bar_sigma: float = 1e-6, visibility: float = 1.0,
                  max_range: float | None = None, gross_fraction: float = 0.0,
-                 gross_range=(1e-3, 10e-3), seed: int = 0) -> SynthNetwork:
+                 gross_range=(1e-3, 10e-3), seed: int = 0,
+                 noise_seed: int | None = None) -> SynthNetwork:
     """A seeded network: trackers round a ``size`` (m) volume, GCPs on bars inside it.
 
     ``visibility`` is the fraction of GCPs each station sees (random, at least 6);
     ``max_range`` limits station-to-GCP distances (m).  ``gross_fraction`` of the
     (station, GCP) measurements get a gross error of uniform size in ``gross_range`` (m)
-    along a random direction of the Cartesian point.
+    along a random direction of the Cartesian point.  ``noise_seed`` (default ``seed``)
+    seeds the measurement noise and gross errors alone: the same ``seed`` with another
+    ``noise_seed`` is the same network measured again.
     """
     rng = np.random.default_rng(seed)
     size = np.asarray(size, dtype=np.float64)
@@ -83,11 +86,12 @@ def make_network(*, stations: int = 4, gcps: int = 40, per_bar: int = 8,
     T = np.einsum('ij,kjl->kil', T_1_world, T)
     X = X @ T_1_world[:3, :3].T + T_1_world[:3, 3]
     st, gc = [], []
+    vis_rng = rng
     for k in range(stations):
         d = np.linalg.norm(X - T[k, :3, 3], axis=1)
         ok = np.ones(len(X), dtype=bool) if max_range is None else d <= max_range
         if visibility < 1.0:
-            ok &= rng.random(len(X)) < visibility
+            ok &= vis_rng.random(len(X)) < visibility
         if ok.sum() < 6:
             ok[np.argsort(d)[:6]] = True
         idx = np.flatnonzero(ok)
@@ -95,6 +99,8 @@ def make_network(*, stations: int = 4, gcps: int = 40, per_bar: int = 8,
         gc.append(idx)
     st, gc = np.concatenate(st), np.concatenate(gc)
     p = np.einsum('mji,mj->mi', T[st, :3, :3], X[gc] - T[st, :3, 3])
+    if noise_seed is not None:
+        rng = np.random.default_rng([seed, noise_seed])
     gross = np.zeros((st.size, 3), dtype=bool)
     if gross_fraction > 0:
         bad = rng.choice(st.size, size=max(1, int(round(gross_fraction * st.size))),
