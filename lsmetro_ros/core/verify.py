@@ -41,7 +41,7 @@ __all__ = [
     'ChainLink', 'propagate_chain', 'fuse_joint', 'distance_sigma', 'SpacingRow',
     'SpacingResult', 'sphere_spacing', 'normalised_errors', 'chi2_test', 'length_statistics',
     'tracker_adm_error', 'chen_error_budget', 'alignment_errors', 'error_statistics',
-    'cross_distances', 'transfer_check',
+    'cross_distances', 'transfer_check', 'distances_covariance', 'mahalanobis_test',
 ]
 
 
@@ -154,6 +154,36 @@ def fuse_joint(points, cov_joint, groups):
     fused = (W @ x.reshape(-1)).reshape(-1, 3)
     cov = W @ S @ W.T
     return np.asarray(labels), fused, 0.5 * (cov + cov.T)
+
+
+def distances_covariance(centres, cov_joint, pairs) -> tuple[np.ndarray, np.ndarray]:
+    """Distances between centre pairs and their joint covariance, first order.
+
+    centres : (G, 3) m; cov_joint : (3G, 3G) m^2; pairs : (P, 2) indices into centres.
+    Returns ``(d (P,) m, cov_d (P, P) m^2)``.
+    """
+    c = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
+    S = _check_cov(cov_joint, 3 * len(c), 'cov_joint')
+    pr = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    J = np.zeros((len(pr), 3 * len(c)))
+    d = np.zeros(len(pr))
+    for k, (i, j) in enumerate(pr):
+        v = c[i] - c[j]
+        d[k] = np.linalg.norm(v)
+        u = v / d[k]
+        J[k, 3 * i:3 * i + 3] = u
+        J[k, 3 * j:3 * j + 3] = -u
+    C = J @ S @ J.T
+    return d, 0.5 * (C + C.T)
+
+
+def mahalanobis_test(errors, cov, *, alpha: float = 0.01) -> dict[str, Any]:
+    """``e^T C^-1 e`` against chi2(len(e)): the joint test of correlated errors (same
+    return form as :func:`chi2_test`; ``rms_z`` is that of the whitened errors)."""
+    e = np.asarray(errors, dtype=np.float64).ravel()
+    C = _check_cov(cov, e.size, 'cov')
+    L = np.linalg.cholesky(C)
+    return chi2_test(np.linalg.solve(L, e), alpha=alpha)
 
 
 def distance_sigma(c_a, c_b, cov_ab) -> tuple[float, float]:

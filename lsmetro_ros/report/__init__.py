@@ -1,0 +1,1 @@
+"""Verification and reproduction reports: markdown, HTML, results.json, figures."""

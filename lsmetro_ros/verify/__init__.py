@@ -1,0 +1,1 @@
+"""Acceptance-test pipelines: from a scenario (in-memory events) or a bag to the numbers."""
