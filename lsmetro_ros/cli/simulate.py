@@ -294,14 +294,25 @@ def write_truth_files(cell, out: Path, *, scenario: str, seed: int) -> None:
     truth = cell.truth() if hasattr(cell, 'truth') else {}
     write_yaml_atomic(out / 'truth.yaml', _plain({'format': 'lsmetro-truth', 'version': 1,
                                                   'provenance': prov, **(truth or {})}))
-    calib = cell.true_calibration() if hasattr(cell, 'true_calibration') else None
+    calib = _optional(cell, 'true_calibration')
     if isinstance(calib, Calibration):
         calib.provenance = {**prov, **(calib.provenance or {})}
         write_calibration(out / 'calibration_true.yaml', calib)
-    fld = cell.true_field() if hasattr(cell, 'true_field') else None
+    fld = _optional(cell, 'true_field')
     if isinstance(fld, Field):
         fld.provenance = {**prov, **(fld.provenance or {})}
         write_field(out / 'field_true.yaml', fld)
+
+
+def _optional(cell, method: str):
+    """``cell.<method>()``, or None where the cell lacks it or the scenario has none (e.g.
+    no scanner rig: no calibration_true.yaml)."""
+    if not hasattr(cell, method):
+        return None
+    try:
+        return getattr(cell, method)()
+    except LsmetroError:
+        return None
 
 
 def _plain(obj):
