@@ -144,10 +144,11 @@ def fit_scans(events, *, nominal_radius: float, known_radius: bool = True,
 
     evs = [_topic(e) for e in events]
     info = {p['scan_id']: p for t, topic, p in evs if topic == '/scanner/info'}
+    by_stamp = {int(p['stamp_ns']): sid for sid, p in info.items() if 'stamp_ns' in p}
     out: list[CentreObs] = []
     clouds = [(t, p) for t, topic, p in evs if topic == '/scanner/points']
     for n, (t, p) in enumerate(clouds):
-        sid = int(p.get('scan_id', n))
+        sid = int(p['scan_id']) if 'scan_id' in p else int(by_stamp.get(int(t), n))
         try:
             fits = fit_spheres(_cloud_xyz(p), nominal_radius=nominal_radius,
                                known_radius=known_radius, sigma=sigma,
