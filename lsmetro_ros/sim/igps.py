@@ -156,24 +156,34 @@ class Igps:
         out = []
         period = s_to_ns(1.0 / self.rate_hz)
         t0 = cell.motion.dwells[0].t_move0 if cell.motion else s_to_ns(1.0)
-        for t in range(t0, cell.duration_ns, period):
+        times = list(range(t0, cell.duration_ns, period))
+        n_mon, n_rig = len(mon), len(rig)
+        per = n_mon + (n_rig if cell.motion is not None else 0)
+        if per == 0:
+            return out
+        blocks = []
+        for t in times:  # true receiver positions of every epoch, then one vectorised solve
             pts = [mon_igps]
-            if len(rig) and cell.motion is not None:
+            if n_rig and cell.motion is not None:
                 pts.append(transform_points(T_igps_world @ cell.T_world_ics(t), q_ics))
-            P = np.vstack(pts)
-            x, C, ok = self.measure(P, rng, occluders=cell.occluders, T_world_igps=T_world_igps)
+            blocks.append(np.vstack(pts))
+        X, C, OK = self.measure(np.vstack(blocks), rng, occluders=cell.occluders,
+                                T_world_igps=T_world_igps)
+        for k, t in enumerate(times):
+            x, c, ok = (a[k * per:(k + 1) * per] for a in (X, C, OK))
             if not ok.any():
                 continue
             sel = np.flatnonzero(ok)
             rows = {'x': x[sel, 0], 'y': x[sel, 1], 'z': x[sel, 2],
-                    'cov_xx': C[sel, 0, 0], 'cov_xy': C[sel, 0, 1], 'cov_xz': C[sel, 0, 2],
-                    'cov_yy': C[sel, 1, 1], 'cov_yz': C[sel, 1, 2], 'cov_zz': C[sel, 2, 2],
-                    'receiver_id': ids[sel], 'sensor_id': sensors[sel], 'frame_id': 'igps'}
+                    'cov_xx': c[sel, 0, 0], 'cov_xy': c[sel, 0, 1], 'cov_xz': c[sel, 0, 2],
+                    'cov_yy': c[sel, 1, 1], 'cov_yz': c[sel, 1, 2], 'cov_zz': c[sel, 2, 2],
+                    'receiver_id': ids[:per][sel], 'sensor_id': sensors[:per][sel],
+                    'frame_id': 'igps'}
             out.append((t, '/igps/receivers', rows))
-            rig_ok = ok[len(mon):]
-            if len(rig) and rig_ok.sum() >= 3:
-                k = np.flatnonzero(rig_ok)
-                T, cov = fit_pose(q_ics[k], x[len(mon) + k], C[len(mon) + k])
+            rig_ok = ok[n_mon:]
+            if rig_ok.sum() >= 3:
+                j = np.flatnonzero(rig_ok)
+                T, cov = fit_pose(q_ics[j], x[n_mon + j], c[n_mon + j])
                 out.append((t, '/igps/sensor_pose', {'T': T, 'covariance': cov,
                                                      'frame_id': 'igps',
                                                      'child_frame_id': 'ics'}))

@@ -75,6 +75,11 @@ class Scanner:
 
     def ray_grid(self) -> np.ndarray:
         """(N, 3) unit ray directions in the scanner frame (through the z = 0 grid)."""
+        if getattr(self, '_grid', None) is None:
+            self._grid = self._make_grid()
+        return self._grid
+
+    def _make_grid(self) -> np.ndarray:
         nx = int(np.floor(self.fov[0] / self.grid_spacing)) + 1
         ny = int(np.floor(self.fov[1] / self.grid_spacing)) + 1
         xs = (np.arange(nx) - (nx - 1) / 2) * self.grid_spacing

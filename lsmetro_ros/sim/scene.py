@@ -52,9 +52,9 @@ class Sphere:
         return self.centre - self.radius, self.centre + self.radius
 
     def intersect(self, origins, dirs) -> np.ndarray:
-        oc = np.asarray(origins) - self.centre
+        oc = np.asarray(origins, dtype=np.float64) - self.centre
         b = np.einsum('ij,ij->i', oc, dirs) if oc.ndim == 2 else dirs @ oc
-        c = (oc * oc).sum(-1) - self.radius ** 2
+        c = np.einsum('...j,...j->...', oc, oc) - self.radius ** 2
         disc = b * b - c
         with np.errstate(invalid='ignore'):
             sq = np.sqrt(disc)
@@ -118,44 +118,58 @@ class PlanePatch:
         uv = np.array([h.uv for h in self.holes], dtype=np.float64)
         return self.centre + uv @ self.R[:, :2].T
 
-    def _face(self, origins, dirs) -> np.ndarray:
+    def _plane_local(self, origins, dirs, offset: float = 0.0):
+        """Ray parameter and local (u, v) of each ray's hit with the face plane shifted by
+        ``offset`` along the normal (``inf`` / 0 where parallel or behind)."""
         n = self.R[:, 2]
         denom = dirs @ n
-        num = (self.centre - origins) @ n if np.ndim(origins) == 1 else \
-            np.einsum('ij,j->i', self.centre - origins, n)
+        num = (self.centre + offset * n - origins) @ n
         with np.errstate(divide='ignore', invalid='ignore'):
             t = num / denom
-        ok = np.abs(denom) > _EPS
+        ok = (np.abs(denom) > _EPS) & (t > _EPS)
         if not self.two_sided:
             ok &= denom < 0
-        t = np.where(ok & (t > _EPS), t, np.inf)
-        hit = origins + np.where(np.isfinite(t), t, 0.0)[:, None] * dirs
-        local = (hit - self.centre) @ self.R[:, :2]
-        inside = (np.abs(local[:, 0]) <= self.size[0] / 2) & \
-            (np.abs(local[:, 1]) <= self.size[1] / 2)
-        for h in self.holes:
-            d2 = ((local - np.asarray(h.uv)) ** 2).sum(1)
-            inside &= d2 > (h.diameter / 2) ** 2
-        return np.where(inside, t, np.inf)
+        t = np.where(ok, t, np.inf)
+        hit = origins + np.where(ok, t, 0.0)[:, None] * dirs
+        return t, (hit - self.centre) @ self.R[:, :2]
 
     def intersect(self, origins, dirs) -> np.ndarray:
-        origins = np.broadcast_to(np.asarray(origins, dtype=np.float64), dirs.shape)
-        t = self._face(origins, dirs)
-        for w in self._walls:
-            t = np.minimum(t, w.intersect(origins, dirs))
+        origins = np.asarray(origins, dtype=np.float64)
+        t, local = self._plane_local(origins, dirs)
+        inside = (np.abs(local[:, 0]) <= self.size[0] / 2) & \
+            (np.abs(local[:, 1]) <= self.size[1] / 2)
+        in_hole = [((local - np.asarray(h.uv)) ** 2).sum(1) <= (h.diameter / 2) ** 2
+                   for h in self.holes]
+        for m in in_hole:
+            inside &= ~m
+        t = np.where(inside, t, np.inf)
+        if self._walls:
+            _, local_back = self._plane_local(origins, dirs, -self.thickness)
+            for h, w, m in zip(self.holes, self._walls, in_hole, strict=True):
+                # only rays that cross the hole's disc on the front or back plane can meet
+                # its wall
+                cand = m | (((local_back - np.asarray(h.uv)) ** 2).sum(1)
+                            <= (h.diameter / 2) ** 2)
+                if cand.any():
+                    idx = np.flatnonzero(cand)
+                    o = origins if origins.ndim == 1 else origins[idx]
+                    t[idx] = np.minimum(t[idx], w.intersect(o, dirs[idx]))
         return t
 
     def normal_at(self, points) -> np.ndarray:
-        pts = np.asarray(points)
+        pts = np.asarray(points, dtype=np.float64)
         nrm = np.broadcast_to(self.R[:, 2], pts.shape).copy()
-        for w in self._walls:
-            rel = pts - w.base
-            axial = rel @ w.axis
-            radial = rel - axial[:, None] * w.axis
-            on = (np.abs(np.linalg.norm(radial, axis=1) - w.radius) < 1e-7) & \
-                (axial > -1e-9) & (axial < w.length + 1e-9)
-            if on.any():
-                nrm[on] = -radial[on] / np.linalg.norm(radial[on], axis=1, keepdims=True)
+        if not self._walls:
+            return nrm
+        local = (pts - self.centre) @ self.R
+        for h, w in zip(self.holes, self._walls, strict=True):
+            r = h.diameter / 2
+            near = (((local[:, :2] - np.asarray(h.uv)) ** 2).sum(1) <= (r * 1.001) ** 2) & \
+                (local[:, 2] < 1e-9)
+            if near.any():
+                rel = pts[near] - w.base
+                radial = rel - (rel @ w.axis)[:, None] * w.axis
+                nrm[near] = -radial / np.linalg.norm(radial, axis=1, keepdims=True)
         return nrm
 
 
@@ -180,21 +194,22 @@ class Cylinder:
         return ends.min(0) - self.radius, ends.max(0) + self.radius
 
     def intersect(self, origins, dirs) -> np.ndarray:
-        origins = np.broadcast_to(np.asarray(origins, dtype=np.float64), dirs.shape)
+        origins = np.asarray(origins, dtype=np.float64)
         a = self.axis
         oc = origins - self.base
         d_perp = dirs - (dirs @ a)[:, None] * a
-        o_perp = oc - (oc @ a)[:, None] * a
-        A = (d_perp * d_perp).sum(1)
-        B = (d_perp * o_perp).sum(1)
-        C = (o_perp * o_perp).sum(1) - self.radius ** 2
+        o_perp = oc - (oc @ a)[..., None] * a
+        A = np.einsum('ij,ij->i', d_perp, d_perp)
+        B = np.einsum('ij,...j->i', d_perp, o_perp) if o_perp.ndim == 1 else \
+            np.einsum('ij,ij->i', d_perp, o_perp)
+        C = np.einsum('...j,...j->...', o_perp, o_perp) - self.radius ** 2
         disc = B * B - A * C
         with np.errstate(invalid='ignore', divide='ignore'):
             sq = np.sqrt(disc)
             ts = [(-B - sq) / A, (-B + sq) / A]
         best = np.full(dirs.shape[0], np.inf)
         for t in ts[::-1]:
-            axial = (oc * a).sum(1) + t * (dirs @ a)
+            axial = oc @ a + t * (dirs @ a)
             ok = (disc >= 0) & (A > _EPS) & (t > _EPS) & (axial >= 0) & (axial <= self.length)
             best = np.where(ok & (t < best), t, best)
         return best
@@ -219,7 +234,9 @@ def ray_cast(origin, dirs, surfaces) -> tuple[np.ndarray, np.ndarray]:
     index : (N,) int index into ``surfaces`` (-1 for a miss).
     """
     dirs = np.asarray(dirs, dtype=np.float64)
-    origins = np.broadcast_to(np.asarray(origin, dtype=np.float64), dirs.shape)
+    origins = np.asarray(origin, dtype=np.float64)
+    if origins.ndim == 2 and origins.shape != dirs.shape:
+        raise ValueError(f'origin: expected (3,) or {dirs.shape}, got {origins.shape}')
     t_best = np.full(dirs.shape[0], np.inf)
     idx = np.full(dirs.shape[0], -1, dtype=np.int64)
     for k, s in enumerate(surfaces):
