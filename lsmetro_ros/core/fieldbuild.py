@@ -78,6 +78,97 @@ class BarCalibration:
         return BarCalibration(name, ids, pairs)
 
 
+def calibrations_from_dict(data: dict, *, source: str = 'bars') -> list[BarCalibration]:
+    """Bar calibrations from a parsed bars / certificates file.
+
+    Two forms are read (``source`` names the file in errors):
+
+    * ``format: lsmetro-bars`` (docs/field.md)::
+
+          bars:
+            - name: mdcc_1
+              sigma_m: 1.0e-6              # k = 1 uncertainty of every distance
+              nests: {1001: [x, y, z], ...}    # CMM coordinates in the bar frame (m), or
+              distances: [{a: 1001, b: 1002, length_m: 0.15, sigma_m: 1.0e-6}, ...]
+
+    * the certificates of a simulated cell (``Cell.certificates()``, published calibration
+      data, not truth): ``artifacts: {name: {kind, certified, distance_sigma_m, points,
+      distances: [{a, b, distance_m}]}}``; artifacts of kind 0 (GCP) are bars.  An MDCC
+      that is not certified gives pairs without a length (refused by :func:`bars_for`).
+    """
+    if not isinstance(data, dict):
+        raise FileFormatError(source, 'expected a mapping at the top level')
+    out: list[BarCalibration] = []
+    if data.get('format') == 'lsmetro-bars' or 'bars' in data:
+        items = data.get('bars')
+        if not isinstance(items, list):
+            raise FileFormatError(source, 'expected a list of bars', 'bars')
+        for n, b in enumerate(items):
+            key = f'bars[{n}]'
+            if not isinstance(b, dict):
+                raise FileFormatError(source, 'expected a mapping', key)
+            name = str(b.get('name', f'bar_{n + 1}'))
+            sigma = b.get('sigma_m')
+            try:
+                if 'nests' in b:
+                    if sigma is None:
+                        raise FileFormatError(source, 'missing (k = 1 uncertainty, m)',
+                                              f'{key}.sigma_m')
+                    out.append(BarCalibration.from_nests(
+                        name, {int(i): v for i, v in b['nests'].items()}, float(sigma)))
+                elif 'distances' in b:
+                    pairs, ids = [], set()
+                    for d in b['distances']:
+                        a_, b_ = int(d['a']), int(d['b'])
+                        L = d.get('length_m')
+                        sg = d.get('sigma_m', sigma)
+                        pairs.append((a_, b_, None if L is None else float(L),
+                                      0.0 if sg is None else float(sg)))
+                        ids |= {a_, b_}
+                    out.append(BarCalibration(name, sorted(ids), pairs))
+                else:
+                    raise FileFormatError(source, 'expected nests or distances', key)
+            except (KeyError, TypeError, ValueError, AttributeError):
+                raise FileFormatError(source, 'malformed bar (nests {id: [x, y, z]} or '
+                                      'distances [{a, b, length_m, sigma_m}])', key) from None
+        return out
+    arts = data.get('artifacts')
+    if not isinstance(arts, dict):
+        raise FileFormatError(source, "expected 'bars' (lsmetro-bars) or 'artifacts' "
+                              '(certificates)')
+    for name, a in arts.items():
+        if not isinstance(a, dict) or int(a.get('kind', -1)) != KIND_GCP:
+            continue
+        ids = sorted(int(i) for i in (a.get('points') or {}))
+        sigma = float(a.get('distance_sigma_m') or 0.0)
+        if not a.get('certified', True) or not a.get('distances'):
+            if a.get('type') == 'mdcc':
+                out.append(BarCalibration(str(name), ids, [(ids[0], ids[1], None, sigma)]
+                                          if len(ids) >= 2 else []))
+            continue
+        pairs = [(int(d['a']), int(d['b']), float(d['distance_m']), sigma)
+                 for d in a['distances']]
+        out.append(BarCalibration(str(name), ids, pairs))
+    return out
+
+
+def truth_from_dict(truth: dict, station_names, gcp_ids, *, source: str = 'truth.yaml'):
+    """``(T_world_tracker (S, 4, 4), X_world (N, 3))`` from a simulation's truth dict.
+
+    Reads ``frames: {T_world_<station>: 4x4}`` and ``targets: [{id, xyz}, ...]`` (the form of
+    ``Cell.truth()``).  Only the tests and the evaluation in the report use it.
+    """
+    try:
+        T = np.array([np.asarray(truth['frames'][f'T_world_{s}'], dtype=np.float64)
+                      for s in station_names])
+        by_id = {int(t['id']): np.asarray(t['xyz'], dtype=np.float64)
+                 for t in truth['targets']}
+        X = np.array([by_id[int(i)] for i in gcp_ids])
+    except (KeyError, TypeError, ValueError) as e:
+        raise FileFormatError(source, f'no true pose or position for {e}') from None
+    return T, X
+
+
 @dataclass
 class Measurements:
     """Tracker measurements of GCPs, one row per (station, GCP) after averaging repeats.
@@ -551,7 +642,14 @@ def method_rlshs(meas: Measurements, keep, bars: nw.Bars, members, T0, X0, CX0=N
 def method_lsmetro(meas: Measurements, keep, bars: nw.Bars, T0, X0, *, datum='station1',
                    bar_mode='observation', robust=None, snooping=True, alpha=None,
                    progress=None) -> MethodResult:
-    """The full weighted bundle (:func:`lsmetro_ros.core.network.adjust_bundle`)."""
+    """The full weighted bundle (:func:`lsmetro_ros.core.network.adjust_bundle`).
+
+    ``bars``: the lengths to use; :func:`build_field` passes the independent 3n - 6 of each
+    bar (:func:`lsmetro_ros.core.network.independent_bars`): a certificate's distances are
+    functions of its 3n nest coordinates, so all n(n-1)/2 of them as independent
+    observations would count the calibration several times over (the variance factor then
+    comes out about 0.85 on ``rlshs-field`` instead of 1).
+    """
     obs = meas.obs.copy()
     obs.use &= keep[:, None]
     res = nw.adjust_bundle(obs, bars, T0, X0, datum=datum, bar_mode=bar_mode, robust=robust,
@@ -679,11 +777,12 @@ def build_field(meas: Measurements, calibrations: list[BarCalibration], *,
         say(f'bar check: rejected GCP {r["gcp"]} from {r["station"]}: {r["reason"]}')
     T0, X0, CX0 = initial_network(meas, keep)
     say('initial orientation (Umeyama) and fusion done')
+    bars_ind = nw.subset_bars(bars, nw.independent_bars(bars, X0)) if len(bars) else bars
     results: dict[str, MethodResult] = {}
     for name in methods:
         say(f'method {name} ...')
         if name == 'lsmetro':
-            results[name] = method_lsmetro(meas, keep, bars, T0, X0, datum=datum,
+            results[name] = method_lsmetro(meas, keep, bars_ind, T0, X0, datum=datum,
                                            bar_mode=bar_mode, robust=robust,
                                            snooping=snooping, alpha=alpha, progress=say)
         elif name == 'best-fit':
@@ -694,7 +793,9 @@ def build_field(meas: Measurements, calibrations: list[BarCalibration], *,
                                          single=name == 'single-constraint', datum=datum)
     if 'lsmetro' in results:
         rejected = rejected + results['lsmetro'].bundle.removed
-    report = _report(meas, keep, bars, results, rejected, method, datum, truth, bar_mode)
+    report = _report(meas, keep, bars_ind, results, rejected, method, datum, truth, bar_mode)
+    report['bar_distances'] = int(len(bars))
+    report['bar_distances_independent'] = int(len(bars_ind))
     return FieldBuild(meas, method, datum, results, keep, rejected, report)
 
 

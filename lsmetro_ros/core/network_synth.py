@@ -157,3 +157,26 @@ def calibrations(net: SynthNetwork, *, first_id: int = 1):
                   float(b.sigma[q])) for q in np.flatnonzero(on)]
         out.append(BarCalibration(f'bar_{n + 1}', [int(i) + first_id for i in m], pairs))
     return out
+
+
+def inject_gross_errors(rows: dict[str, np.ndarray], *, fraction: float = 0.02,
+                        size_range=(1e-3, 10e-3), seed: int = 0, kind: int = 0):
+    """Replace ``fraction`` of the GCP rows (kind ``kind``) by gross range errors.
+
+    Each chosen row's range gets an offset of random sign and uniform size in ``size_range``
+    (m), as the tracker model's ``gross`` option, and its Cartesian ``x y z`` follow; sigmas
+    and covariances stay as reported.  Returns the new rows and the (K,) chosen row indices.
+    """
+    rows = {k: np.array(v, copy=True) for k, v in rows.items()}
+    rng = np.random.default_rng([seed, 977])
+    cand = np.flatnonzero(np.asarray(rows['kind']) == kind)
+    n = max(1, int(round(fraction * cand.size))) if fraction > 0 else 0
+    bad = np.sort(rng.choice(cand, size=n, replace=False)) if n else np.zeros(0, int)
+    off = rng.uniform(*size_range, size=n) * rng.choice([-1.0, 1.0], size=n)
+    r = rows['range'][bad] + off
+    el, az = rows['el'][bad], rows['az'][bad]
+    rows['range'][bad] = r
+    rows['x'][bad] = r * np.cos(el) * np.cos(az)
+    rows['y'][bad] = r * np.cos(el) * np.sin(az)
+    rows['z'][bad] = r * np.sin(el)
+    return rows, bad
