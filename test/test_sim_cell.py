@@ -90,3 +90,23 @@ def test_bad_arguments():
         Cell('rlshs-field', seed=-1)
     with pytest.raises(InputError, match='instrument'):
         Cell('rlshs-field', seed=0).events('laser')
+
+
+def test_gross_errors_injected_on_their_own_stream():
+    clean = Cell('rlshs-field', seed=5).events('tracker')
+    cell = Cell('rlshs-field', seed=5,
+                tracker_gross_errors={'fraction': 0.05, 'min_m': 1e-3, 'max_m': 1e-2})
+    dirty = cell.events('tracker')
+    gross = cell.truth()['gross_errors']
+    assert 3 <= len(gross) <= 20
+    dr = np.concatenate([d.payload['range'] - c.payload['range'] for c, d in zip(
+        clean, dirty, strict=True)])
+    big = np.abs(dr) > 1e-9
+    assert big.sum() == len(gross)
+    assert np.all((np.abs(dr[big]) >= 1e-3) & (np.abs(dr[big]) <= 1e-2))
+    # every other value is unchanged (the gross errors have their own RNG stream)
+    np.testing.assert_array_equal(
+        np.concatenate([c.payload['az'] for c in clean]),
+        np.concatenate([d.payload['az'] for d in dirty]))
+    with pytest.raises(InputError, match='tracker_gross_errors'):
+        Cell('rlshs-field', seed=5, tracker_gross_errors={'fraction': 2, 'min_m': 0, 'max_m': 1})

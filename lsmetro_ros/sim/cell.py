@@ -41,7 +41,7 @@ from lsmetro_ros.sim.robot import AgvRobot, Motion, build_motion, carrier_events
 from lsmetro_ros.sim.scenario import KINDS, Scenario, load_scenario
 from lsmetro_ros.sim.tracker import LaserTracker, covariances_from_rows, fit_pose
 
-STREAMS = ('truth', 'tracker', 'igps', 'scanner', 'agv_robot')
+STREAMS = ('truth', 'tracker', 'igps', 'scanner', 'agv_robot', 'gross')
 INSTRUMENTS = ('tracker', 'igps', 'scanner', 'agv_robot', 'truth')
 _ORDER = {name: i for i, name in enumerate(INSTRUMENTS)}
 TINY_VAR = 1e-18  # variance of "true" extrinsics (m^2, rad^2)
@@ -77,11 +77,18 @@ class Cell:
     grid_spacing_m, max_points : scanner overrides (coarser grids and capped clouds keep
         golden bags small).
     tracker_noise_scale : multiplies the tracker's sigmas (e.g. to understate them in a test).
+    tracker_gross_errors : ``{'fraction': f, 'min_m': a, 'max_m': b}`` replaces a fraction
+        ``f`` of the survey (field) measurements by gross errors: a range offset of random
+        sign and size uniform in [a, b] m (own RNG stream: the other values do not change).
+        Default: the scenario's ``options.tracker_gross_errors``, else none.  The truth
+        lists them under ``gross_errors``.
+    scanner_outlier_fraction : overrides the scanner file's ``outlier_fraction``.
     """
 
     def __init__(self, scenario: Scenario | str, *, seed: int = 0,
                  grid_spacing_m: float | None = None, max_points: int | None = None,
-                 tracker_noise_scale: float = 1.0):
+                 tracker_noise_scale: float = 1.0, tracker_gross_errors: dict | None = None,
+                 scanner_outlier_fraction: float | None = None):
         if not isinstance(scenario, Scenario):
             scenario = load_scenario(scenario)
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -97,6 +104,11 @@ class Cell:
         from lsmetro_ros.sim.scanner import Scanner
         self.scanner = Scanner(inst['scanner'], grid_spacing_m=grid_spacing_m,
                                max_points=max_points) if 'scanner' in inst else None
+        if self.scanner is not None and scanner_outlier_fraction is not None:
+            if not 0.0 <= scanner_outlier_fraction <= 0.5:
+                raise InputError('scanner_outlier_fraction', 'a fraction in [0, 0.5]',
+                                 scanner_outlier_fraction)
+            self.scanner.outlier_fraction = float(scanner_outlier_fraction)
         self.robot = AgvRobot(inst['agv_robot']) if 'agv_robot' in inst else None
         self.igps = None
         if 'igps' in inst:
@@ -148,6 +160,23 @@ class Cell:
                     t += s_to_ns(self.tracker.ics_point_time_s)
                     self._survey_jobs.append((t, item['station'], tid,
                                               self.targets[tid]['xyz'] + r * u))
+        gross = tracker_gross_errors if tracker_gross_errors is not None else \
+            sc_.options.get('tracker_gross_errors')
+        self._gross = np.zeros(len(self._survey_jobs))
+        if gross:
+            try:
+                frac, lo, hi = (float(gross[k]) for k in ('fraction', 'min_m', 'max_m'))
+            except (KeyError, TypeError, ValueError):
+                raise InputError('tracker_gross_errors', "{'fraction', 'min_m', 'max_m'}",
+                                 gross) from None
+            if not (0 <= frac <= 1 and 0 <= lo <= hi):
+                raise InputError('tracker_gross_errors', '0 <= fraction <= 1, 0 <= min <= max',
+                                 gross)
+            g = self._rng('gross')
+            hit = g.random(len(self._survey_jobs)) < frac
+            size = g.uniform(lo, hi, len(self._survey_jobs)) * g.choice([-1.0, 1.0],
+                                                                        len(self._survey_jobs))
+            self._gross = np.where(hit, size, 0.0)
         self.motion: Motion | None = None
         if plan['stations']:
             R_art = {a.name: a.T_world_artifact[:3, :3] for a in sc_.artifacts}
@@ -249,12 +278,13 @@ class Cell:
     def _station_index(self, station: str) -> int:
         return int(station.split('_')[1])
 
-    def _tracker_row(self, rng, station, tids, pts_world):
+    def _tracker_row(self, rng, station, tids, pts_world, gross=0.0):
         T_tw = invert(self.T_world[station])
         p = transform_points(T_tw, pts_world)
         kinds = [self.targets[i]['kind'] if i in self.targets else KINDS['ics'] for i in tids]
         rows = self.tracker.measure(p, rng, target_id=np.asarray(tids),
-                                    station=self._station_index(station), kind=kinds)
+                                    station=self._station_index(station), kind=kinds,
+                                    gross=None if not gross else np.full(len(tids), gross))
         rows['frame_id'] = station
         return rows
 
@@ -268,11 +298,11 @@ class Cell:
         rng = self._rng('tracker')
         out: list[Event] = []
         jobs = list(self._survey_jobs)
-        for t, st, tid, probe_point in jobs:
+        for (t, st, tid, probe_point), gross in zip(jobs, self._gross, strict=True):
             p = self.targets[tid]['xyz'] if probe_point is None else probe_point
             if not self._visible(st, p[None])[0]:
                 continue
-            rows = self._tracker_row(rng, st, [tid], p[None])
+            rows = self._tracker_row(rng, st, [tid], p[None], gross=gross)
             if probe_point is not None:
                 rows['kind'][:] = KINDS['artifact_sphere']
             out.append(Event(t, '/tracker/measurements', rows))
@@ -430,6 +460,9 @@ class Cell:
             out['igps_receivers_ics'] = [{'id': i, 'sensor': s, 'xyz': x}
                                          for (i, s), x in self.receivers_ics.items()]
         out['field'] = {n: T for n, T in self.T_world.items()}
+        out['gross_errors'] = [
+            {'t_ns': t, 'station': st, 'target_id': tid, 'range_offset_m': float(g)}
+            for (t, st, tid, _), g in zip(self._survey_jobs, self._gross, strict=True) if g]
         if self.motion is not None:
             out['scans'] = [{'scan_id': sid, 'stamp_ns': t, 'viewpoint': d.viewpoint,
                              'station': d.station_name, 'T_world_scanner':
