@@ -33,6 +33,10 @@ def register(sub) -> None:
     p.add_argument('--out', required=True, metavar='DIR', help='report directory')
     p.add_argument('--seeds', type=int, default=5, metavar='N',
                    help='independent repetitions, seeds 1..N (default 5)')
+    p.add_argument('--first-seed', type=int, default=1, metavar='S',
+                   help='seeds S..S+N-1 (default 1)')
+    p.add_argument('--noise-scale', type=float, default=1.0, metavar='K',
+                   help='multiply the simulated tracker noise by K (what-if; default 1)')
     p.add_argument('--quick', action='store_true',
                    help='reduced form (fewer placements/scans, coarser scanner grid)')
     p.add_argument('--whatif-seeds', type=int, default=None, metavar='N',
@@ -60,14 +64,18 @@ def run(args) -> int:
     if args.paper == 'rlshs':
         from lsmetro_ros.verify import rlshs
         rows = rlshs.reproduce(args.out, seeds=args.seeds, quick=args.quick,
-                               whatif_seeds=args.whatif_seeds, config=cfg, say=say)[0]
+                               whatif_seeds=args.whatif_seeds, config=cfg,
+                               first_seed=args.first_seed,
+                               tracker_noise_scale=args.noise_scale, say=say)[0]
     elif args.paper == 'chen':
         from lsmetro_ros.verify import chen
         rows = chen.reproduce(args.out, seeds=args.seeds, quick=args.quick, config=cfg,
+                              first_seed=args.first_seed, noise_scale=args.noise_scale,
                               say=say)[0]
     else:
         from lsmetro_ros.verify import igps
         rows = igps.reproduce(args.out, seeds=args.seeds, quick=args.quick, config=cfg,
+                              first_seed=args.first_seed, noise_scale=args.noise_scale,
                               say=say)[0]
     print(rows_table(rows))
     print(f'report: {args.out}/report.md (and report.html, results.json)')

@@ -67,7 +67,8 @@ def sse_config(cfg: dict) -> dict:
 
 
 def run_sse_cell(seed: int, cfg: dict, *, extrinsics: dict, scenario=None,
-                 grid_spacing_m: float | None = None, say=None) -> dict:
+                 grid_spacing_m: float | None = None, tracker_noise_scale: float = 1.0,
+                 say=None) -> dict:
     """The SSE cell of one seed under several extrinsics.
 
     extrinsics : ``{label: (T_world_station dict, T_ics_scanner, cov_ics, pose_mode)}``.
@@ -78,7 +79,8 @@ def run_sse_cell(seed: int, cfg: dict, *, extrinsics: dict, scenario=None,
 
     say = say or (lambda m: None)
     sc = sse_config(cfg)
-    cell = Cell(scenario or 'rlshs-sse', seed=seed, grid_spacing_m=grid_spacing_m)
+    cell = Cell(scenario or 'rlshs-sse', seed=seed, grid_spacing_m=grid_spacing_m,
+                tracker_noise_scale=tracker_noise_scale)
     events = cell.events()
     fits = ce.fit_scans(events, nominal_radius=sc['nominal_radius'],
                         sigma=sc['scanner_sigma'])
@@ -97,14 +99,21 @@ def run_sse_cell(seed: int, cfg: dict, *, extrinsics: dict, scenario=None,
     return out
 
 
-def run_seed(seed: int, cfg: dict, *, quick: bool = False, say=None) -> SeedRun:
-    """Field, calibration and SSE of one seed (see the module docstring)."""
+def run_seed(seed: int, cfg: dict, *, quick: bool = False, tracker_noise_scale: float = 1.0,
+             say=None) -> SeedRun:
+    """Field, calibration and SSE of one seed (see the module docstring).
+
+    tracker_noise_scale : multiplies the simulated tracker noise (a what-if and a test that
+    the rows are computed: the errors must grow with it).
+    """
     from lsmetro_ros.sim.cell import Cell
 
     say = say or (lambda m: None)
     run = SeedRun(seed)
     say(f'seed {seed}: field survey (rlshs-field) and field build, 4 methods')
-    b = cm.build_field_from_cell(Cell('rlshs-field', seed=seed))
+    b = cm.build_field_from_cell(Cell('rlshs-field', seed=seed,
+                                      tracker_noise_scale=tracker_noise_scale),
+                                 sigma_scale=tracker_noise_scale)
     run.field_build, run.field_report = b, b.report
     say(f'seed {seed}: calibration (rlshs-mnct)')
     cals, why = _calibrations(seed, cfg, say)
@@ -126,7 +135,7 @@ def run_seed(seed: int, cfg: dict, *, quick: bool = False, say=None) -> SeedRun:
     grid = cfg.get('sse', {}).get('grid_spacing_m_quick' if quick else 'grid_spacing_m')
     scen = cm.reduced_scenario('rlshs-sse', stations=2) if quick else None
     run.sse = run_sse_cell(seed, cfg, extrinsics=ext, scenario=scen, grid_spacing_m=grid,
-                           say=say)
+                           tracker_noise_scale=tracker_noise_scale, say=say)
     return run
 
 
@@ -306,7 +315,8 @@ independent seed per run, the mean over the seeds in the table (std in results.j
 
 
 def reproduce(out_dir, *, seeds: int = 3, quick: bool = False, whatif_seeds: int | None = None,
-              config: str = 'rlshs', say=None):
+              config: str = 'rlshs', first_seed: int = 1, tracker_noise_scale: float = 1.0,
+              say=None):
     """Run the RLSHS reproduction over ``seeds`` seeds and write the report into ``out_dir``.
 
     quick : the reduced form (2 of the 5 SSE placements, a coarser scanner grid) for tests.
@@ -317,10 +327,11 @@ def reproduce(out_dir, *, seeds: int = 3, quick: bool = False, whatif_seeds: int
 
     say = say or (lambda m: None)
     cfg = cm.load_config(config)
-    seed_list = list(range(1, int(seeds) + 1))
+    seed_list = list(range(int(first_seed), int(first_seed) + int(seeds)))
     runs = []
     for s in seed_list:
-        runs.append(run_seed(s, cfg, quick=quick, say=say))
+        runs.append(run_seed(s, cfg, quick=quick, tracker_noise_scale=tracker_noise_scale,
+                             say=say))
     rows = rows_from_runs(runs)
     nw = whatif_seeds if whatif_seeds is not None else (1 if quick else min(3, len(seed_list)))
     whatifs = run_whatifs(seed_list[:max(nw, 0)], cfg, quick=quick, say=say) if nw else []
@@ -340,6 +351,7 @@ def reproduce(out_dir, *, seeds: int = 3, quick: bool = False, whatif_seeds: int
     write_report(out_dir, title='RLSHS reproduced in simulation', rows=rows, sections=sections,
                  figures=figures, method='lsmetro reproduce rlshs',
                  extra={'paper': PAPER, 'seeds': seed_list, 'quick': bool(quick),
+                        'tracker_noise_scale': tracker_noise_scale,
                         'whatifs': cm._plain(whatifs)})
     return rows, runs, whatifs
 

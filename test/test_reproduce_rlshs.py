@@ -1,0 +1,67 @@
+"""lsmetro reproduce rlshs, reduced: rows computed (seed and noise move them), report files."""
+import json
+
+import numpy as np
+import pytest
+
+from lsmetro_ros.verify import common as cm
+from lsmetro_ros.verify import rlshs
+
+KEYS = {'paper', 'metric', 'unit', 'paper_value', 'paper_method', 'lsmetro', 'crlb'}
+
+
+@pytest.fixture(scope='module')
+def reproduced(tmp_path_factory):
+    out = tmp_path_factory.mktemp('rlshs') / 'report'
+    rlshs.reproduce(out, seeds=1, quick=True, whatif_seeds=0)
+    return out, json.loads((out / 'results.json').read_text())
+
+
+def _row(res, metric):
+    (r,) = [r for r in res['rows'] if r['metric'] == metric]
+    return r
+
+
+def test_report_files_and_row_schema(reproduced):
+    out, res = reproduced
+    for f in ('report.md', 'report.html', 'results.json', 'layout.png', 'sse_errors.png',
+              'error_map.png', 'normalised_errors.png', 'table6.png'):
+        assert (out / f).is_file(), f
+    assert all(KEYS <= set(r) for r in res['rows'])
+    for r in res['rows']:
+        computed = r['paper_method'] is not None or r['lsmetro'] is not None
+        assert computed or r['note'].startswith('not available:'), r
+    t7 = _row(res, 'Table 7 SSE MPE, over 14 m (D1 and D2)')
+    assert t7['paper_value'] == 0.117 and 0 < t7['lsmetro'] < 0.3 and t7['crlb'] > 0
+    t6 = _row(res, 'Table 6 transfer error ME, best-fit (SpatialAnalyzer)')
+    assert 0 < t6['lsmetro'] < t6['paper_method']      # the paper's order: best-fit worst
+    assert '| RLSHS | Table 7 SSE MPE' in (out / 'report.md').read_text()
+
+
+def test_rerun_replaces_the_report(reproduced, tmp_path):
+    out, res = reproduced
+    (out / 'stale.txt').write_text('old')
+    rlshs.reproduce(out, seeds=1, first_seed=2, quick=True, whatif_seeds=0)
+    assert not (out / 'stale.txt').exists()
+    new = json.loads((out / 'results.json').read_text())
+    assert new['seeds'] == [2]
+    a = _row(res, 'Table 7 SSE ME, over 14 m (D1 and D2)')['lsmetro']
+    b = _row(new, 'Table 7 SSE ME, over 14 m (D1 and D2)')['lsmetro']
+    assert a != b                                        # another seed, other numbers
+    assert not list(out.parent.glob('.report.*'))        # no staging leftovers
+
+
+def test_inflated_tracker_noise_moves_errors_up(reproduced):
+    _, res = reproduced
+    cfg = cm.load_config('rlshs')
+    run = rlshs.run_seed(1, cfg, quick=True, tracker_noise_scale=3.0)
+    rows = {r.metric: r for r in rlshs.rows_from_runs([run])}
+    for m in ('Table 7 SSE ME, over 14 m (D1 and D2)', 'Table 6 transfer error ME, best-fit '
+              '(SpatialAnalyzer)', 'Table 6 transfer error ME, proposed (RLSHS §4)'):
+        base = _row(res, m)
+        for col in ('paper_method', 'lsmetro'):
+            ratio = getattr(rows[m], col) / base[col]
+            assert 1.8 < ratio < 4.5, (m, col, ratio)
+    # predicted sigmas scale with the noise as well: the chi-square stays consistent
+    z = np.concatenate([rlshs._z(run.sse['lsmetro'])])
+    assert np.sqrt(np.mean(z ** 2)) < 3.0
