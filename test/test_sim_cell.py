@@ -110,3 +110,22 @@ def test_gross_errors_injected_on_their_own_stream():
         np.concatenate([d.payload['az'] for d in dirty]))
     with pytest.raises(InputError, match='tracker_gross_errors'):
         Cell('rlshs-field', seed=5, tracker_gross_errors={'fraction': 2, 'min_m': 0, 'max_m': 1})
+
+
+def test_every_scan_is_bracketed_by_ics_poses_at_rest():
+    from lsmetro_ros.core.se3 import boxminus, invert
+    cell = Cell('rlshs-mnct', seed=2, grid_spacing_m=2e-3)
+    poses = [e for e in cell.events('tracker') if e.topic == '/tracker/ics_pose']
+    ts = np.array([e.t_ns for e in poses])
+    cycle = 4 * int(cell.tracker.ics_point_time_s * 1e9)
+    m = []
+    for d in cell.motion.dwells:
+        for _, t in d.scans:
+            i = int(np.searchsorted(ts, t))
+            for e in (poses[i - 1], poses[i]):
+                assert d.t_settled <= e.t_ns - cycle // 2 and e.t_ns + cycle // 2 <= d.t_leave
+                T_true = invert(cell.T_world[e.payload['frame_id']]) @ cell.T_world_ics(e.t_ns)
+                err = boxminus(e.payload['T'], T_true)
+                m.append(err @ np.linalg.solve(e.payload['covariance'], err))
+    assert len(m) == 30
+    assert 3.0 < np.mean(m) < 10.0          # chi-square(6) on average

@@ -237,13 +237,15 @@ def build_motion(plan: dict, targets_world: dict[int, np.ndarray], rig: dict,
                 t_arrive + s_to_ns(tim['robot_move_s'])
             settled = move1 + s_to_ns(tim['settle_s'])
             scans = []
+            # scans from dwell_s / 2 after settling, the last one dwell_s / 2 before leaving:
+            # the tracker completes whole ICS cycles at rest on both sides of every scan
             n = vp['scans']
-            dwell = max(tim['dwell_s'], n * tim['scan_repeat_s'] + scanner_exposure_s)
-            first = settled + s_to_ns(0.5 * (dwell - (n - 1) * tim['scan_repeat_s']))
+            half = max(0.5 * tim['dwell_s'], scanner_exposure_s)
+            first = settled + s_to_ns(half)
             for k in range(n):
                 scans.append((scan_id, first + k * s_to_ns(tim['scan_repeat_s'])))
                 scan_id += 1
-            leave = settled + s_to_ns(dwell)
+            leave = scans[-1][1] + s_to_ns(half)
             dwells.append(Dwell(len(dwells), si, st['name'], vp['name'], st['carrier'],
                                 st['tracker_station'], move0, move1, settled, leave, scans,
                                 T_true, T_agv, T_agv_nom, cmd, vib))
