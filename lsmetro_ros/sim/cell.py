@@ -336,10 +336,11 @@ class Cell:
                 meas = np.array([[r['x'][0], r['y'][0], r['z'][0]] for r in rows_all])
                 cov = np.concatenate([covariances_from_rows(r) for r in rows_all])
                 T, C = fit_pose(q_cert[vis], meas, cov, cov_child=var_cert)
-                out.append(Event(int(np.mean(times)), '/tracker/ics_pose',
-                                 {'T': T, 'covariance': C, 'frame_id': st,
-                                  'child_frame_id': 'ics', 'nests': [ids[j] for j in
-                                                                     np.flatnonzero(vis)]}))
+                res = meas - transform_points(T, q_cert[vis])
+                out.append(Event(int(np.mean(times)), '/tracker/ics_pose', {
+                    'T': T, 'covariance': C, 'frame_id': st, 'child_frame_id': 'ics',
+                    'nests': [ids[j] for j in np.flatnonzero(vis)],
+                    'residual_rms_m': float(np.sqrt((res ** 2).sum(1).mean()))}))
             # survey at the end of the station (scanner resting)
             t = v.t_survey0
             for _ in range(v.survey_repeats):
