@@ -31,7 +31,7 @@ from lsmetro_ros.errors import InputError, LsmetroError
 INSTRUMENTS = ('laser_tracker', 'igps', 'scanner', 'agv_robot')
 
 #: ``--golden``: a short plan and thin clouds, so that a bag stays well under 2 MB.
-GOLDEN = {'end_time': None, 'max_points': 400, 'clock_period': 1.0, 'grid_spacing': None,
+GOLDEN = {'end_time': None, 'max_points': 400, 'clock_period': 1.0, 'grid_spacing': 0.5e-3,
           'diagnostics_period': 30.0}
 
 
@@ -59,7 +59,8 @@ def register(sub) -> None:
                    help='sim time between /clock ticks (default 0.1 s; events keep exact stamps)')
     p.add_argument('--golden', action='store_true',
                    help=f'small golden bag: --max-points {GOLDEN["max_points"]} '
-                        f'--clock-period {GOLDEN["clock_period"]:g} --diagnostics-period '
+                        f'--grid-spacing {GOLDEN["grid_spacing"]:g} --clock-period '
+                        f'{GOLDEN["clock_period"]:g} --diagnostics-period '
                         f'{GOLDEN["diagnostics_period"]:g} (explicit options win; shorten '
                         'the plan with --end-time)')
     p.add_argument('--diagnostics-period', type=float, default=None, metavar='S',
