@@ -122,14 +122,15 @@ def load_calibrations(bag, *, bars=None, scenario=None, warn=print):
 
     if bars is not None:
         return calibrations_from_dict(load_yaml(bars), source=str(bars)), str(bars)
-    for name in ('certificates.yaml', 'bars.yaml'):
+    for name in ('certificates.yaml', 'bars.yaml') if bag is not None else ():
         p = Path(bag) / name
         if p.exists():
             return calibrations_from_dict(load_yaml(p), source=str(p)), str(p)
     if scenario is not None:
         return (calibrations_from_dict(certificates_from_scenario(scenario),
                                        source=f'scenario {scenario}'), f'scenario {scenario}')
-    warn(f'warning: no bar calibration (--bars, {bag}/certificates.yaml or --scenario): '
+    where = f'{bag}/certificates.yaml, ' if bag is not None else ''
+    warn(f'warning: no bar calibration (--bars, {where}or --scenario): '
          'building without length constraints and without the bar check')
     return [], None
 

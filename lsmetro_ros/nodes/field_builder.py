@@ -1,0 +1,264 @@
+"""``field_builder``: the large-scale measurement field, from a bag or from live measurements.
+
+With ``bag`` set, the node runs the same build as ``lsmetro field build`` (core/fieldbuild.py,
+cli/field.py) on that bag once, writes ``field_file`` (and ``report_file``) and publishes the
+result.  With ``bag`` empty it collects the GCP rows (kind 0) of ``/tracker/measurements``
+and builds when the survey is done: when ``expected_measurements`` rows have arrived, or when
+no new GCP row came for ``idle_timeout_s`` (node clock) after at least one per station.
+
+Publishes, latched (transient local, reliable), once the field is built:
+
+* ``/field/stations``: geometry_msgs/PoseArray in ``world_frame``, ``T_world_tracker_<k>`` for
+  k = 1..S in order;
+* ``/field/station_poses``: one geometry_msgs/PoseWithCovarianceStamped per station (the 6x6
+  covariance, REP 103), ``child_frame_id`` not carried: the k-th message is tracker_k;
+* ``/field/gcps``: sensor_msgs/PointCloud2 in ``world_frame``, fields ``x y z`` float64 (m),
+  ``cov_xx cov_xy cov_xz cov_yy cov_yz cov_zz`` float64 (m^2), ``gcp_id`` uint32;
+* ``/field/markers``: visualization_msgs/MarkerArray, a 3-sigma ellipsoid per GCP (ns
+  ``gcps``) and per station position (ns ``stations``), enlarged ``marker_scale`` times;
+* ``/diagnostics``: the build's state, variance factor, chi-square result, rejections.
+
+Example::
+
+    field_builder --ros-args -p bag:=out/field_bag -p field_file:=out/field.yaml \\
+        -p scenario:=rlshs-field -p use_sim_time:=false
+"""
+from __future__ import annotations
+
+import numpy as np
+from rclpy.node import Node
+
+from lsmetro_ros.core.se3 import q_xyzw_from_R
+from lsmetro_ros.errors import LsmetroError
+from lsmetro_ros.nodes import _common as C
+
+DEFAULTS = {
+    'bag': '',
+    'field_file': 'field.yaml',
+    'report_file': '',
+    'method': 'lsmetro',
+    'datum': 'station1',
+    'bar_mode': 'observation',
+    'robust': '',
+    'snooping': True,
+    'bars_file': '',
+    'scenario': '',
+    'use_truth': True,
+    'world_frame': 'world',
+    'measurements_topic': '/tracker/measurements',
+    'expected_measurements': 0,
+    'idle_timeout_s': 30.0,
+    'marker_scale': 50.0,
+}
+
+_COV = ('cov_xx', 'cov_xy', 'cov_xz', 'cov_yy', 'cov_yz', 'cov_zz')
+_IDX = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
+class FieldBuilder(Node):
+    """Builds the field (offline from a bag, or from the live survey) and publishes it."""
+
+    def __init__(self, **kw):
+        super().__init__('field_builder', **kw)
+        from geometry_msgs.msg import PoseArray, PoseWithCovarianceStamped
+        from sensor_msgs.msg import PointCloud2
+        from visualization_msgs.msg import MarkerArray
+
+        C.use_sim_time_by_default(self)
+        self.p = C.declare_params(self, DEFAULTS)
+        latched = C.qos_subscriber(10, transient_local=True)
+        self.pub_stations = self.create_publisher(PoseArray, '/field/stations', latched)
+        self.pub_station_poses = self.create_publisher(PoseWithCovarianceStamped,
+                                                       '/field/station_poses',
+                                                       C.qos_subscriber(100,
+                                                                        transient_local=True))
+        self.pub_gcps = self.create_publisher(PointCloud2, '/field/gcps', latched)
+        self.pub_markers = self.create_publisher(MarkerArray, '/field/markers', latched)
+        self.diag = C.Diagnostics(self, 'field')
+        self.report = None
+        self.failed = None
+        self._rows: list = []
+        self._last_row_ns = None
+        if self.p['bag']:
+            self.diag.set(self.diag.OK, f'building from {self.p["bag"]}')
+            self._once = self.create_timer(0.1, self._build_from_bag)
+        else:
+            self.diag.set(self.diag.OK, 'waiting for the survey')
+            self.create_subscription(PointCloud2, self.p['measurements_topic'], self._on_rows,
+                                     C.qos_subscriber())
+            self.create_timer(1.0, self._check_live)
+        self.create_timer(2.0, self._publish_diag)
+
+    # ------------------------------------------------------------------ building
+    def _options(self) -> dict:
+        return dict(method=self.p['method'], datum=self.p['datum'],
+                    bar_mode=self.p['bar_mode'], robust=self.p['robust'] or None,
+                    snooping=bool(self.p['snooping']))
+
+    def _build_from_bag(self) -> None:
+        self._once.cancel()
+        from lsmetro_ros.cli.field import build_bag
+
+        try:
+            rep = build_bag(self.p['bag'], self.p['field_file'],
+                            report=self.p['report_file'] or None,
+                            bars=self.p['bars_file'] or None,
+                            scenario=self.p['scenario'] or None, truth=self.p['use_truth'],
+                            progress=lambda s: self.get_logger().info(s), **self._options())
+        except LsmetroError as e:
+            self._fail(str(e))
+            return
+        self._publish_field(rep)
+
+    def _on_rows(self, msg) -> None:
+        from lsmetro_ros.io.messages import cloud_from_msg
+
+        arr = cloud_from_msg(msg)
+        if 'kind' not in (arr.dtype.names or ()):
+            return
+        arr = arr[arr['kind'] == 0]
+        if arr.size:
+            self._rows.append(arr)
+            self._last_row_ns = self.get_clock().now().nanoseconds
+            self.diag.count('gcp_rows', int(arr.size))
+
+    def _check_live(self) -> None:
+        if self.report is not None or self.failed is not None or not self._rows:
+            return
+        n = sum(a.size for a in self._rows)
+        exp = int(self.p['expected_measurements'])
+        idle = (self.get_clock().now().nanoseconds - self._last_row_ns) / 1e9
+        stations = len({int(s) for a in self._rows for s in a['station']})
+        if (exp > 0 and n >= exp) or (exp <= 0 and stations >= 2
+                                      and idle >= float(self.p['idle_timeout_s'])):
+            self._build_live()
+
+    def _build_live(self) -> None:
+        from lsmetro_ros.cli.field import field_from_build, load_calibrations
+        from lsmetro_ros.core.fieldbuild import (
+            build_field,
+            measurements_from_rows,
+            rows_from_payloads,
+        )
+        from lsmetro_ros.io.extrinsics import write_field
+        from lsmetro_ros.io.fileio import provenance, write_json_atomic
+
+        try:
+            meas = measurements_from_rows(rows_from_payloads(self._rows),
+                                          source=self.p['measurements_topic'])
+            cals, src = load_calibrations(None, bars=self.p['bars_file'] or None,
+                                          scenario=self.p['scenario'] or None,
+                                          warn=lambda s: self.get_logger().warning(s))
+            fbr = build_field(meas, cals, progress=lambda s: self.get_logger().info(s),
+                              **self._options())
+            prov = provenance(f'field_builder (live) --method {fbr.method} '
+                              f'--datum {fbr.datum}')
+            prov.update({'bar_calibration': src, 'topic': self.p['measurements_topic']})
+            write_field(self.p['field_file'], field_from_build(fbr, prov))
+            rep = dict(fbr.report, provenance=prov, field_file=self.p['field_file'])
+            if self.p['report_file']:
+                write_json_atomic(self.p['report_file'], rep)
+        except LsmetroError as e:
+            self._fail(str(e))
+            return
+        self._publish_field(rep)
+
+    def _fail(self, message: str) -> None:
+        self.failed = message
+        self.get_logger().error(message)
+        self.diag.set(self.diag.ERROR, message)
+        self.diag.publish()
+
+    # ------------------------------------------------------------------ publishing
+    def _publish_field(self, rep: dict) -> None:
+        from geometry_msgs.msg import Pose, PoseArray
+
+        from lsmetro_ros.io.extrinsics import read_field
+        from lsmetro_ros.io.messages import cloud_to_msg, pose_to_msg
+
+        fld = read_field(self.p['field_file'])
+        self.report = rep
+        stamp = self.get_clock().now()
+        frame = self.p['world_frame']
+        names = sorted(fld.stations, key=lambda n: int(n.split('_')[-1]))
+        pa = PoseArray()
+        pa.header.frame_id = frame
+        pa.header.stamp = stamp.to_msg()
+        for n in names:
+            T = fld.T_world(n)
+            p = Pose()
+            p.position.x, p.position.y, p.position.z = (float(v) for v in T[:3, 3])
+            q = q_xyzw_from_R(T[:3, :3])
+            p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = \
+                (float(v) for v in q)
+            pa.poses.append(p)
+        self.pub_stations.publish(pa)
+        for n in names:
+            self.pub_station_poses.publish(pose_to_msg(fld.T_world(n), fld.stations[n].covariance,
+                                                       frame_id=frame,
+                                                       stamp_ns=stamp.nanoseconds))
+        self.pub_gcps.publish(cloud_to_msg(gcps_array(fld), frame_id=frame,
+                                           stamp_ns=stamp.nanoseconds))
+        self.pub_markers.publish(self._markers(fld, names, stamp.to_msg()))
+        self.diag.values.update(stations=len(names), gcps=len(fld.gcps),
+                                variance_factor=rep.get('variance_factor'),
+                                chi2_test_passed=rep.get('chi2_test_passed'),
+                                rejected=len(rep.get('rejected', [])),
+                                field_file=self.p['field_file'])
+        level = self.diag.OK if rep.get('chi2_test_passed') else self.diag.WARN
+        self.diag.set(level, f'field built: {len(names)} stations, {len(fld.gcps)} GCPs, '
+                             f'variance factor {rep.get("variance_factor", 0):.3f}')
+        self.diag.publish()
+        self.get_logger().info(f'field published and written to {self.p["field_file"]}')
+
+    def _markers(self, fld, names, stamp):
+        from visualization_msgs.msg import Marker, MarkerArray
+
+        out = MarkerArray()
+        k = float(self.p['marker_scale'])
+        items = [('gcps', int(i), x, c) for i, (x, c) in sorted(fld.gcps.items())]
+        items += [('stations', n_, fld.T_world(n)[:3, 3], fld.stations[n].covariance[:3, :3])
+                  for n_, n in enumerate(names, start=1)]
+        for ns, mid, x, cov in items:
+            w, V = np.linalg.eigh(np.asarray(cov))
+            if np.linalg.det(V) < 0:
+                V[:, 0] = -V[:, 0]
+            m = Marker()
+            m.header.frame_id = self.p['world_frame']
+            m.header.stamp = stamp
+            m.ns, m.id, m.type, m.action = ns, int(mid), Marker.SPHERE, Marker.ADD
+            m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in x)
+            q = q_xyzw_from_R(V)
+            m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, \
+                m.pose.orientation.w = (float(v) for v in q)
+            m.scale.x, m.scale.y, m.scale.z = (max(float(6 * k * np.sqrt(max(v, 0))), 1e-4)
+                                               for v in w)
+            m.color.r, m.color.g, m.color.b, m.color.a = (
+                (0.2, 0.8, 0.2, 0.8) if ns == 'gcps' else (0.9, 0.2, 0.2, 0.8))
+            out.markers.append(m)
+        return out
+
+    def _publish_diag(self) -> None:
+        self.diag.publish()
+
+
+def gcps_array(fld) -> np.ndarray:
+    """Structured array of the ``/field/gcps`` PointCloud2 layout from a Field."""
+    dt = np.dtype([('x', 'f8'), ('y', 'f8'), ('z', 'f8')] + [(c, 'f8') for c in _COV]
+                  + [('gcp_id', 'u4')])
+    items = sorted(fld.gcps.items())
+    arr = np.zeros(len(items), dtype=dt)
+    for n, (i, (x, cov)) in enumerate(items):
+        arr['x'][n], arr['y'][n], arr['z'][n] = x
+        for name, (a, b) in zip(_COV, _IDX, strict=True):
+            arr[name][n] = cov[a, b]
+        arr['gcp_id'][n] = i
+    return arr
+
+
+def main(args=None) -> None:
+    C.run_node(FieldBuilder, args)
+
+
+if __name__ == '__main__':
+    main()
