@@ -888,3 +888,22 @@ class Globalizer:
         self.last_process_s = time.perf_counter() - t0
         self.counters['published'] += 1
         self.emit(GlobalCloud(h.stamp_ns, msg, n, T_ws, cov_ws, look.station, look.motion_m))
+
+
+def pose_with_covariance_cdr(*, stamp_ns: int, frame_id: str, T, covariance) -> bytes:
+    """Serialised ``geometry_msgs/PoseWithCovarianceStamped`` (classic CDR, little-endian)
+    of ``T`` (4x4 T_frame_child, m) and its 6x6 covariance (REP 103)."""
+    from lsmetro_ros.core.se3 import q_xyzw_from_R
+
+    T = np.asarray(T, dtype=np.float64)
+    cov = np.asarray(covariance, dtype=np.float64).reshape(36)
+    out = bytearray(b'\x00\x01\x00\x00')
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    out.extend(_STAMP.pack(sec, nsec))
+    name = frame_id.encode('utf-8') + b'\x00'
+    out.extend(_U32.pack(len(name)))
+    out.extend(name)
+    out.extend(b'\x00' * ((-(len(out) - 4)) % 8))
+    out.extend(struct.pack('<7d', *T[:3, 3], *q_xyzw_from_R(T[:3, :3])))
+    out.extend(cov.astype('<f8').tobytes())
+    return bytes(out)

@@ -1,0 +1,211 @@
+"""``player``: replays a rosbag2 (MCAP) directory onto its topics with the recorded timing.
+
+Every message is published as the serialised bytes the bag holds, on its own topic and
+type, when ``(bag time - start) / rate`` of wall time has passed; ``/clock`` carries the bag
+time (sim time), so that nodes with ``use_sim_time`` run from the bag exactly as from the
+instruments.  A recorded ``/clock`` is not replayed (the player publishes its own).
+
+Parameters:
+
+* ``bag`` (str, required): the bag directory.
+* ``rate`` (float, 1.0): playback speed factor (2.0: twice as fast as recorded).
+* ``start_offset`` (float, 0.0 s): skip the first seconds of the bag (bag time).
+* ``loop`` (bool, false): start over at the end (``/clock`` then runs on: each lap is
+  shifted by the bag's duration, so that time never goes backwards).
+* ``topics`` (str[], all): replay only these topics.
+* ``publish_clock`` (bool, true), ``clock_period`` (float, 0.01 s wall): ``/clock`` ticks
+  between messages.
+* ``start_delay`` (float, 1.0 s wall): wait for discovery before the first message.
+* ``wait_for_subscribers`` (str[], none): topics that must have a subscriber first (up to
+  ``wait_timeout``, 30 s).
+* ``depth`` (int, 100): reliable queue depth (clouds: at most 10).
+* ``exit_on_end`` (bool, true): shut down after the last message (unless ``loop``).
+
+Example::
+
+    player --ros-args -p bag:=out/insp_bag -p rate:=2.0
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+import rclpy
+import rclpy.executors
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from lsmetro_ros.nodes import _common as C
+
+_NS = 1_000_000_000
+
+
+class PlayerNode(Node):
+    """Publishes a bag's raw messages in recorded time, and ``/clock``."""
+
+    def __init__(self, **kwargs):
+        super().__init__('player', **kwargs)
+        from lsmetro_ros.errors import FileFormatError
+        from lsmetro_ros.io.bag import bag_info
+
+        p = self.p = C.declare_params(self, {
+            'bag': '', 'rate': 1.0, 'start_offset': 0.0, 'loop': False,
+            'topics': Parameter.Type.STRING_ARRAY, 'publish_clock': True,
+            'clock_period': 0.01, 'start_delay': 1.0,
+            'wait_for_subscribers': Parameter.Type.STRING_ARRAY, 'wait_timeout': 30.0,
+            'depth': 100, 'exit_on_end': True,
+        })
+        if not p['bag']:
+            raise FileFormatError('<bag>', 'parameter bag is not set')
+        if float(p['rate']) <= 0:
+            raise FileFormatError(p['bag'], f'rate must be > 0, got {p["rate"]}')
+        info = bag_info(p['bag'])      # raises FileFormatError naming the bag
+        self.info = info
+        self.wanted = set(p['topics'] or [])
+        self.pubs = {}
+        self.published = 0
+        self.laps = 0
+        self.done = threading.Event()
+        self._clock_publisher = None
+        if p['publish_clock']:
+            from rosgraph_msgs.msg import Clock
+
+            self._ClockMsg = Clock
+            self._clock_publisher = self.create_publisher(Clock, '/clock', C.qos_clock(100))
+        self._thread = threading.Thread(target=self._run, name='player', daemon=True)
+        self._thread.start()
+
+    def _publisher(self, topic: str, msgtype: str):
+        from lsmetro_ros.io.messages import POINTCLOUD2, message_class
+
+        pub = self.pubs.get(topic)
+        if pub is None:
+            depth = int(self.p['depth'])
+            if msgtype == POINTCLOUD2:
+                depth = min(depth, 10)
+            pub = self.pubs[topic] = self.create_publisher(message_class(msgtype), topic,
+                                                           C.qos_subscriber(depth))
+        return pub
+
+    def _publish_clock(self, t_ns: int) -> None:
+        if self._clock_publisher is not None:
+            from lsmetro_ros.io.messages import ns_to_stamp
+
+            self._clock_publisher.publish(self._ClockMsg(clock=ns_to_stamp(max(0, t_ns))))
+
+    def _messages(self):
+        from lsmetro_ros.io.bag import read_raw
+
+        topics = None if not self.wanted else sorted(self.wanted)
+        for topic, msgtype, t_ns, data in read_raw(self.p['bag'], topics):
+            if topic == '/clock' and self._clock_publisher is not None:
+                continue
+            yield topic, msgtype, t_ns, data
+
+    def _wait_for_discovery(self) -> None:
+        # every publisher first, so that subscribers match before the first message
+        for topic, t in self.info['topics'].items():
+            if (not self.wanted or topic in self.wanted) and not (
+                    topic == '/clock' and self._clock_publisher is not None):
+                self._publisher(topic, t['type'])
+        end = time.monotonic() + float(self.p['wait_timeout'])
+        for topic in self.p['wait_for_subscribers'] or []:
+            while rclpy.ok() and time.monotonic() < end and self.count_subscribers(topic) == 0:
+                time.sleep(0.05)
+        time.sleep(float(self.p['start_delay']))
+
+    def _run(self) -> None:
+        from lsmetro_ros.errors import LsmetroError
+
+        try:
+            self._wait_for_discovery()
+            rate = float(self.p['rate'])
+            offset_ns = int(float(self.p['start_offset']) * _NS)
+            period = float(self.p['clock_period'])
+            shift = 0
+            while rclpy.ok():
+                t_first = None
+                wall0 = time.monotonic()
+                last_clock = -1.0
+                t_last = 0
+                for topic, msgtype, t_ns, data in self._messages():
+                    if t_first is None:
+                        t_first = t_ns
+                        bag_t0 = t_first + offset_ns
+                    if t_ns < bag_t0:
+                        continue
+                    due = wall0 + (t_ns - bag_t0) / _NS / rate
+                    while rclpy.ok():
+                        now = time.monotonic()
+                        if now >= due:
+                            break
+                        if period > 0 and now - last_clock >= period:
+                            self._publish_clock(shift + bag_t0 + int((now - wall0) * rate * _NS))
+                            last_clock = now
+                        time.sleep(min(due - now, period if period > 0 else 0.01))
+                    if not rclpy.ok():
+                        return
+                    self._publish_clock(shift + t_ns)
+                    pub = self._publisher(topic, msgtype)
+                    pub.publish(data if shift == 0 else _restamp(msgtype, data, shift))
+                    self.published += 1
+                    t_last = t_ns
+                self.laps += 1
+                if not self.p['loop'] or t_first is None:
+                    break
+                shift += t_last - (t_first + offset_ns) + int(period * _NS * rate) + 1
+        except LsmetroError as e:
+            self.get_logger().error(f'player: {e}')
+        finally:
+            self.get_logger().info(f'player: {self.published} messages published, '
+                                   f'{self.laps} lap(s)')
+            self.done.set()
+
+
+def _restamp(msgtype: str, data: bytes, shift_ns: int) -> bytes:
+    """The CDR bytes of a message whose ``header.stamp`` (first field) is shifted."""
+    import struct
+
+    from lsmetro_ros.io.bag import typestore
+
+    fields = typestore().fielddefs.get(msgtype)
+    if not fields or fields[1][0][0] != 'header':
+        return data
+    sec, nsec = struct.unpack_from('<iI', data, 4)
+    t = sec * _NS + nsec + shift_ns
+    out = bytearray(data)
+    struct.pack_into('<iI', out, 4, t // _NS, t % _NS)
+    return bytes(out)
+
+
+def main(args=None):
+    import sys
+
+    from lsmetro_ros.errors import LsmetroError
+    from lsmetro_ros.nodes.globalizer import apply_dds_profile
+
+    apply_dds_profile()
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = PlayerNode()
+        except LsmetroError as e:
+            print(f'error: player: {e}', file=sys.stderr)
+            return 1
+        exe = rclpy.executors.SingleThreadedExecutor()
+        exe.add_node(node)
+        try:
+            while rclpy.ok() and not (node.done.is_set() and node.p['exit_on_end']):
+                exe.spin_once(timeout_sec=0.1)
+        except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+            pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
