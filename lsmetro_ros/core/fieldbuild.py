@@ -303,16 +303,22 @@ def bars_for(meas: Measurements, calibrations: list[BarCalibration]
 # ---------------------------------------------------------------- step 1: gross errors
 
 def reject_gross_errors(meas: Measurements, bars: nw.Bars, *, k_sigma: float = 4.0,
-                        tolerance_m: float | None = None):
+                        tolerance_m: float | None = None, max_fraction: float = 0.25,
+                        warnings: list | None = None):
     """RLSHS eq. 36-37 per station: returns ``keep (M,) bool`` and the rejected list.
 
     Tolerance of a distance: ``tolerance_m`` if given, else ``k_sigma`` times the standard
     deviation of the measured distance (both points' covariances and the calibration sigma).
+    At most ``max_fraction`` of a bar's points (at least one) are rejected per station: when
+    more distances are out of tolerance, the noise stated for the instrument is too small or
+    the bar has moved, which no rejection of points mends; a warning entry says so (appended
+    to ``warnings``) and the adjustment's chi-square test and data snooping take over.
     """
     keep = np.ones(len(meas.obs), dtype=bool)
     rejected: list[dict] = []
     if not len(bars):
         return keep, rejected
+    group = nw._groups(meas.N, bars)
     for k in range(meas.S):
         rows = np.flatnonzero(meas.obs.station == k)
         row_of = {int(meas.obs.gcp[r]): int(r) for r in rows}
@@ -332,6 +338,9 @@ def reject_gross_errors(meas: Measurements, bars: nw.Bars, *, k_sigma: float = 4
                else k_sigma * np.sqrt(var))
         bad = np.abs(dL) > tol
         alive = np.ones(len(L), dtype=bool)
+        pg = group[bars.i[pair_ok]]
+        size = {int(g): len(set(ia[pg == g]) | set(ib[pg == g])) for g in np.unique(pg)}
+        done: dict[int, int] = {}
         while (bad & alive).any():
             viol = bad & alive
             cnt: dict[int, int] = {}
@@ -354,6 +363,19 @@ def reject_gross_errors(meas: Measurements, bars: nw.Bars, *, k_sigma: float = 4
                 'distances': detail})
             keep[worst] = False
             alive &= (ia != worst) & (ib != worst)
+            g = int(group[meas.obs.gcp[worst]])
+            done[g] = done.get(g, 0) + 1
+            if done[g] >= max(1, int(max_fraction * size[g])):
+                left = int((bad & alive & (pg == g)).sum())
+                if left and warnings is not None:
+                    ids = [int(meas.gcp_ids[i]) for i in np.flatnonzero(group == g)]
+                    warnings.append({
+                        'stage': 'bar-check', 'station': meas.station_names[k],
+                        'bar_gcps': ids,
+                        'warning': f'{left} more distance(s) of this bar out of tolerance '
+                                   f'after {done[g]} rejection(s): the stated instrument '
+                                   'noise is too small or the bar moved'})
+                alive &= pg != g
     return keep, rejected
 
 
@@ -771,8 +793,11 @@ def build_field(meas: Measurements, calibrations: list[BarCalibration], *,
     _check_collinear(meas)
     say(f'{meas.S} stations, {meas.N} GCPs, {len(meas.obs)} measurements, '
         f'{len(bars)} calibrated distances on {len(members)} bars')
+    warnings: list[dict] = []
     keep, rejected = reject_gross_errors(meas, bars, k_sigma=bar_k_sigma,
-                                         tolerance_m=bar_tolerance_m)
+                                         tolerance_m=bar_tolerance_m, warnings=warnings)
+    for w in warnings:
+        say(f'bar check: warning, {w["station"]}: {w["warning"]}')
     for r in rejected:
         say(f'bar check: rejected GCP {r["gcp"]} from {r["station"]}: {r["reason"]}')
     T0, X0, CX0 = initial_network(meas, keep)
@@ -794,6 +819,7 @@ def build_field(meas: Measurements, calibrations: list[BarCalibration], *,
     if 'lsmetro' in results:
         rejected = rejected + results['lsmetro'].bundle.removed
     report = _report(meas, keep, bars_ind, results, rejected, method, datum, truth, bar_mode)
+    report['warnings'] = warnings
     report['bar_distances'] = int(len(bars))
     report['bar_distances_independent'] = int(len(bars_ind))
     return FieldBuild(meas, method, datum, results, keep, rejected, report)
