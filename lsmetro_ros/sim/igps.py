@@ -22,10 +22,9 @@ from __future__ import annotations
 import numpy as np
 
 from lsmetro_ros.core.se3 import invert, transform_points
-from lsmetro_ros.errors import FileFormatError
 from lsmetro_ros.sim import scene as sc
 from lsmetro_ros.sim.robot import s_to_ns
-from lsmetro_ros.sim.scenario import KINDS, InstrumentSpec, _Reader, load_instrument
+from lsmetro_ros.sim.scenario import InstrumentSpec, _Reader, instrument_spec
 from lsmetro_ros.sim.tracker import ARCSEC, fit_pose
 
 RECEIVER_FIELDS = ([(n, 'f8') for n in ('x', 'y', 'z', 'cov_xx', 'cov_xy', 'cov_xz',
@@ -37,11 +36,7 @@ class Igps:
     """The iGPS: transmitters from the scenario's ``igps`` section, noise from the file."""
 
     def __init__(self, spec: InstrumentSpec | str, layout: dict):
-        if not isinstance(spec, InstrumentSpec):
-            spec = load_instrument(spec, 'igps')
-        if spec.type != 'igps':
-            raise FileFormatError(spec.path, f'expected an igps file, got {spec.type}', 'type')
-        self.spec = spec
+        self.spec = spec = instrument_spec(spec, 'igps')
         rd = _Reader(spec.path)
         tx = rd.mapping(spec.params, 'transmitter')
         nz = rd.mapping(spec.params, 'noise')
@@ -190,4 +185,4 @@ class Igps:
         return out
 
 
-__all__ = ['Igps', 'RECEIVER_FIELDS', 'KINDS']
+__all__ = ['Igps', 'RECEIVER_FIELDS']

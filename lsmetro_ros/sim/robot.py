@@ -23,8 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lsmetro_ros.core.se3 import boxplus, interpolate_pose, invert, make_transform
-from lsmetro_ros.errors import FileFormatError
-from lsmetro_ros.sim.scenario import InstrumentSpec, _Reader, load_instrument
+from lsmetro_ros.sim.scenario import InstrumentSpec, _Reader, instrument_spec
 from lsmetro_ros.sim.scene import orthonormal_frame
 
 NS = 1_000_000_000
@@ -38,12 +37,7 @@ class AgvRobot:
     """The AGV + robot model built from an instrument file (``type: agv_robot``)."""
 
     def __init__(self, spec: InstrumentSpec | str):
-        if not isinstance(spec, InstrumentSpec):
-            spec = load_instrument(spec, 'agv_robot')
-        if spec.type != 'agv_robot':
-            raise FileFormatError(spec.path, f'expected an agv_robot file, got {spec.type}',
-                                  'type')
-        self.spec = spec
+        self.spec = spec = instrument_spec(spec, 'agv_robot')
         rd = _Reader(spec.path)
         k = spec.coverage_k
         rb = rd.mapping(spec.params, 'robot')

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from lsmetro_ros.errors import FileFormatError
-from lsmetro_ros.sim.scenario import InstrumentSpec, _Reader, load_instrument
+from lsmetro_ros.sim.scenario import InstrumentSpec, _Reader, instrument_spec
 from lsmetro_ros.sim.scene import ray_cast
 
 CLOUD_DTYPE = np.dtype([('x', '<f4'), ('y', '<f4'), ('z', '<f4'), ('intensity', '<f4')])
@@ -33,12 +33,7 @@ class Scanner:
 
     def __init__(self, spec: InstrumentSpec | str, *, grid_spacing_m: float | None = None,
                  max_points: int | None = None):
-        if not isinstance(spec, InstrumentSpec):
-            spec = load_instrument(spec, 'structured_light_scanner')
-        if spec.type != 'structured_light_scanner':
-            raise FileFormatError(spec.path, 'expected a structured_light_scanner file, got '
-                                  f'{spec.type}', 'type')
-        self.spec = spec
+        self.spec = spec = instrument_spec(spec, 'structured_light_scanner')
         rd = _Reader(spec.path)
         p = spec.params
         self.model = spec.model

@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from lsmetro_ros.core.se3 import InputError, check_transform, make_transform
-from lsmetro_ros.errors import FileFormatError
+from lsmetro_ros.core.se3 import check_transform, make_transform
+from lsmetro_ros.errors import FileFormatError, InputError
 from lsmetro_ros.io.fileio import load_yaml
 
 SCENARIO_FORMAT = 'lsmetro-scenario'
@@ -235,6 +235,16 @@ def load_instrument(name_or_path, kind: str | None = None) -> InstrumentSpec:
     spec = InstrumentSpec(path, typ, rd.string(data, 'model'), source, k, data)
     # type-specific validation happens in the model's constructor (it reads the keys it
     # needs through the same reader, so the messages name file and key)
+    return spec
+
+
+def instrument_spec(spec: InstrumentSpec | str | Path, kind: str) -> InstrumentSpec:
+    """``spec`` itself if it is an :class:`InstrumentSpec` of type ``kind``, else load it;
+    a file of another type raises :class:`FileFormatError` naming its ``type`` key."""
+    if not isinstance(spec, InstrumentSpec):
+        return load_instrument(spec, kind)
+    if spec.type != kind:
+        raise FileFormatError(spec.path, f'expected a {kind} file, got {spec.type}', 'type')
     return spec
 
 

@@ -24,8 +24,7 @@ import numpy as np
 
 from lsmetro_ros.core.registration import umeyama
 from lsmetro_ros.core.se3 import make_transform, skew
-from lsmetro_ros.errors import FileFormatError
-from lsmetro_ros.sim.scenario import InstrumentSpec, _Reader, load_instrument
+from lsmetro_ros.sim.scenario import InstrumentSpec, _Reader, instrument_spec
 
 ARCSEC = np.pi / (180.0 * 3600.0)
 
@@ -89,12 +88,7 @@ class LaserTracker:
     """A laser tracker built from an instrument file (``type: laser_tracker``)."""
 
     def __init__(self, spec: InstrumentSpec | str, *, noise_scale: float = 1.0):
-        if not isinstance(spec, InstrumentSpec):
-            spec = load_instrument(spec, 'laser_tracker')
-        if spec.type != 'laser_tracker':
-            raise FileFormatError(spec.path, f'expected a laser_tracker file, got {spec.type}',
-                                  'type')
-        self.spec = spec
+        self.spec = spec = instrument_spec(spec, 'laser_tracker')
         rd = _Reader(spec.path)
         p = spec.params
         k = spec.coverage_k
