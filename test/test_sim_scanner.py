@@ -113,6 +113,16 @@ def test_frustum_limits(scan):
     assert extent[1] == pytest.approx(s.fov[1] * scale, rel=0.03)
 
 
+def test_occluder_before_the_depth_range_blocks_the_view():
+    s = Scanner(str(GOCATOR), grid_spacing_m=5e-4)
+    surfaces, _, _ = _scene()
+    assert len(s.scan(T_WS, surfaces, np.random.default_rng(3))) > 1000
+    # a small opaque plate 100 mm above the scanner origin (between sensor and volume)
+    shield = sc.PlanePatch([1.0, 2.0, 0.6], np.eye(3), (0.05, 0.05), name='shield')
+    cl, names, _ = s.scan(T_WS, surfaces + [shield], np.random.default_rng(3), with_truth=True)
+    assert np.all(names == '')     # only the sparse outliers remain
+
+
 def test_grazing_incidence_dropped():
     s = Scanner(str(GOCATOR))
     R = sc.orthonormal_frame([0.0, np.sin(np.deg2rad(80)), np.cos(np.deg2rad(80))])

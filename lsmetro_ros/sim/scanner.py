@@ -105,14 +105,14 @@ class Scanner:
         apex_w = R @ self.apex + t
         near = self.standoff - self.depth_range / 2
         far = self.standoff + self.depth_range / 2
-        # bounding box of the frustum (world) for culling
+        # bounding box of the frustum from the apex to the far plane (world) for culling
         corners = np.array([[sx * self.fov[0] / 2, sy * self.fov[1] / 2, 0.0]
                             for sx in (-1, 1) for sy in (-1, 1)])
         cdirs = corners - self.apex
         cdirs /= np.linalg.norm(cdirs, axis=1, keepdims=True)
         far_pts = self.apex + cdirs * (far / -cdirs[:, 2:3])
         near_pts = self.apex + cdirs * (near / -cdirs[:, 2:3])
-        box_s = np.vstack([far_pts, near_pts])
+        box_s = np.vstack([far_pts, near_pts, self.apex])  # occluders may be before `near`
         box_w = box_s @ R.T + t
         lo, hi = box_w.min(0), box_w.max(0)
         kept = []
