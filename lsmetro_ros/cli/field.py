@@ -95,24 +95,14 @@ def _common_options(p) -> None:
 
 def certificates_from_scenario(scenario) -> dict:
     """The published certificate data of a scenario's artifacts (design coordinates in the
-    artifact frame and the k = 1 uncertainty of a distance), in ``Cell.certificates()`` form.
+    artifact frame and the k = 1 uncertainty of a distance): ``Cell.certificates()``, which
+    reads the scenario's design data only (no truth, no seed dependence).
     """
-    import numpy as np
-
+    from lsmetro_ros.sim.cell import Cell
     from lsmetro_ros.sim.scenario import load_scenario
 
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
-    arts = {}
-    for a in sc.artifacts:
-        pts = {e.id: e.xyz for e in a.elements if e.type in ('nest', 'ceramic_sphere',
-                                                           'tooling_ball')}
-        ids = sorted(pts)
-        dists = [{'a': i, 'b': j, 'distance_m': float(np.linalg.norm(pts[i] - pts[j]))}
-                 for n, i in enumerate(ids) for j in ids[n + 1:]] if a.certified else []
-        arts[a.name] = {'type': a.type, 'kind': a.kind, 'certified': a.certified,
-                        'distance_sigma_m': a.calibration_sigma,
-                        'points': {i: pts[i].tolist() for i in ids}, 'distances': dists}
-    return {'scenario': sc.name, 'artifacts': arts}
+    return Cell(sc, seed=0).certificates()
 
 
 def load_calibrations(bag, *, bars=None, scenario=None, warn=print):
