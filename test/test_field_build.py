@@ -193,3 +193,16 @@ def test_study_20_seeds_meets_the_targets():
     assert res['chi2_pass_rate'] >= 0.8
     under = study(seeds=seeds, sigma_scale=1 / 3)
     assert under['chi2_pass_rate'] == 0.0
+
+
+def test_cli_refuses_a_bag_without_tracker_measurements(tmp_path, capsys):
+    from lsmetro_ros.cli import main
+    from lsmetro_ros.io.bag import BagWriter
+
+    empty = tmp_path / 'empty_bag'
+    with BagWriter(empty) as w:
+        w.add_topic('/tracker/measurements', 'sensor_msgs/msg/PointCloud2')
+    assert main(['field', 'build', str(empty), '--out', str(tmp_path / 'f.yaml'),
+                 '--quiet']) == 1
+    err = capsys.readouterr().err
+    assert 'empty_bag' in err and 'no /tracker/measurements' in err

@@ -237,3 +237,32 @@ def test_reduced_size_network_is_fast():
     res = nw.adjust_bundle(net.obs, net.bars, T0, X0)
     assert time.perf_counter() - t < 10.0
     assert 0.85 < res.variance_factor < 1.15
+
+
+def test_range_model_and_datum_generators_match_finite_differences():
+    from lsmetro_ros.core.fieldbuild import range_model
+
+    net = make_network(stations=3, gcps=8, seed=2)
+    c = net.T_world_tracker[:, :3, 3]
+    X = net.X_world
+    L, A = range_model(c, X, net.obs.station, net.obs.gcp)
+    x0 = np.concatenate([c.ravel(), X.ravel()])
+    h = 1e-6
+    for j in range(0, x0.size, 5):
+        xp, xm = x0.copy(), x0.copy()
+        xp[j] += h
+        xm[j] -= h
+        num = (range_model(xp[:9].reshape(3, 3), xp[9:].reshape(-1, 3), net.obs.station,
+                           net.obs.gcp)[0]
+               - range_model(xm[:9].reshape(3, 3), xm[9:].reshape(-1, 3), net.obs.station,
+                             net.obs.gcp)[0]) / (2 * h)
+        np.testing.assert_allclose(A[:, j], num, atol=1e-8)
+    # the rigid-motion generators of the free datum: a small world motion delta moves the
+    # station perturbations by Gs delta and the GCPs by Gx delta
+    T = net.T_world_tracker
+    Gs, Gx = nw._datum_G(T, X)
+    delta = np.array([1e-6, -2e-6, 3e-6, 2e-7, -1e-7, 3e-7])
+    M = boxplus(np.eye(4), delta)
+    for k in range(3):
+        np.testing.assert_allclose(boxminus(M @ T[k], T[k]), Gs[k] @ delta, atol=1e-11)
+    np.testing.assert_allclose(X @ M[:3, :3].T + M[:3, 3] - X, Gx @ delta, atol=1e-11)

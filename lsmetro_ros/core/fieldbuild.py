@@ -534,6 +534,24 @@ def method_best_fit(meas: Measurements, keep) -> MethodResult:
     return MethodResult('best-fit', T, cov_s, X, CX)
 
 
+def range_model(centres, X_world, station, gcp):
+    """Ranges (m,) from station centres (S, 3) to GCPs (N, 3) and the Jacobian (m, 3S + 3N)
+    w.r.t. ``[centres, X]`` (RLSHS eq. 38-39: ``a, b, c`` are the unit-vector components).
+    """
+    c = np.asarray(centres, dtype=np.float64)
+    X = np.asarray(X_world, dtype=np.float64)
+    S = c.shape[0]
+    d = X[gcp] - c[station]
+    L = np.linalg.norm(d, axis=1)
+    u = d / L[:, None]
+    A = np.zeros((L.size, 3 * S + 3 * X.shape[0]))
+    rows = np.arange(L.size)
+    for a in range(3):
+        A[rows, 3 * station + a] = -u[:, a]
+        A[rows, 3 * S + 3 * gcp + a] = u[:, a]
+    return L, A
+
+
 def _range_adjust(meas, keep, bars, T0, X0, CX0=None, *, max_iter=20):
     """Range-only adjustment with exact bar constraints (dense, RLSHS eq. 38-44).
 
@@ -563,14 +581,7 @@ def _range_adjust(meas, keep, bars, T0, X0, CX0=None, *, max_iter=20):
         PX = scipy.linalg.block_diag(*np.linalg.inv(CX0))
     its = 0
     for its in range(1, max_iter + 1):  # noqa: B007 (the count is returned)
-        d = X[g] - c[st]
-        L0 = np.linalg.norm(d, axis=1)
-        u = d / L0[:, None]
-        A = np.zeros((l.size, n))
-        rows = np.arange(l.size)
-        for a in range(3):
-            A[rows, 3 * st + a] = -u[:, a]
-            A[rows, 3 * S + 3 * g + a] = u[:, a]
+        L0, A = range_model(c, X, st, g)
         b = l - L0
         Naa = A.T @ (P[:, None] * A)
         Wb = A.T @ (P * b)
