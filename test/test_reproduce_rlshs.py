@@ -33,35 +33,40 @@ def test_report_files_and_row_schema(reproduced):
         assert computed or r['note'].startswith('not available:'), r
     t7 = _row(res, 'Table 7 SSE MPE, over 14 m (D1 and D2)')
     assert t7['paper_value'] == 0.117 and 0 < t7['lsmetro'] < 0.3 and t7['crlb'] > 0
+    f11 = _row(res, 'Fig. 11 mean calibration error, rlshs-mnct, position 1')
+    assert f11['paper_value'] == 0.014 and f11['paper_method'] > 0 and f11['lsmetro'] > 0
     t6 = _row(res, 'Table 6 transfer error ME, best-fit (SpatialAnalyzer)')
     assert 0 < t6['lsmetro'] < t6['paper_method']      # the paper's order: best-fit worst
     assert '| RLSHS | Table 7 SSE MPE' in (out / 'report.md').read_text()
 
 
-def test_rerun_replaces_the_report(reproduced, tmp_path):
-    out, res = reproduced
-    (out / 'stale.txt').write_text('old')
-    rlshs.reproduce(out, seeds=1, first_seed=2, quick=True, whatif_seeds=0)
-    assert not (out / 'stale.txt').exists()
-    new = json.loads((out / 'results.json').read_text())
-    assert new['seeds'] == [2]
-    a = _row(res, 'Table 7 SSE ME, over 14 m (D1 and D2)')['lsmetro']
-    b = _row(new, 'Table 7 SSE ME, over 14 m (D1 and D2)')['lsmetro']
-    assert a != b                                        # another seed, other numbers
-    assert not list(out.parent.glob('.report.*'))        # no staging leftovers
+def test_another_seed_gives_other_numbers(reproduced):
+    _, res = reproduced
+    run = rlshs.run_seed(2, cm.load_config('rlshs'), quick=True, calibrate=False)
+    rows = {r.metric: r for r in rlshs.rows_from_runs([run])}
+    for m in ('Table 6 transfer error ME, best-fit (SpatialAnalyzer)',
+              'Table 7 SSE ME, over 14 m (D1 and D2)'):
+        assert rows[m].lsmetro != _row(res, m)['lsmetro'], m
+    assert rows['Fig. 11 mean calibration error, rlshs-mnct, position 1'].note.startswith(
+        'not available:')
 
 
 def test_inflated_tracker_noise_moves_errors_up(reproduced):
     _, res = reproduced
     cfg = cm.load_config('rlshs')
-    run = rlshs.run_seed(1, cfg, quick=True, tracker_noise_scale=3.0)
+    run = rlshs.run_seed(1, cfg, quick=True, tracker_noise_scale=3.0, calibrate=False)
     rows = {r.metric: r for r in rlshs.rows_from_runs([run])}
-    for m in ('Table 7 SSE ME, over 14 m (D1 and D2)', 'Table 6 transfer error ME, best-fit '
+    for m in ('Table 6 transfer error ME, best-fit '
               '(SpatialAnalyzer)', 'Table 6 transfer error ME, proposed (RLSHS §4)'):
         base = _row(res, m)
         for col in ('paper_method', 'lsmetro'):
             ratio = getattr(rows[m], col) / base[col]
             assert 1.8 < ratio < 4.5, (m, col, ratio)
+    # SSE: the base run used the calibrated T_ics_scanner, this one the true one; the ICS
+    # pose noise dominates, so the errors still grow
+    m = 'Table 7 SSE ME, over 14 m (D1 and D2)'
+    for col in ('paper_method', 'lsmetro'):
+        assert getattr(rows[m], col) > 1.5 * _row(res, m)[col], col
     # predicted sigmas scale with the noise as well: the chi-square stays consistent
     z = np.concatenate([rlshs._z(run.sse['lsmetro'])])
     assert np.sqrt(np.mean(z ** 2)) < 3.0

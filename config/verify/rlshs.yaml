@@ -17,3 +17,7 @@ transfer:                     # station transfer error of the GCPs, RLSHS Table 
   scenario: rlshs-field
   method: lsmetro
   mpe_limit_mm: 0.1           # pass when every GCP's transfer error is within this
+calibration:                  # RLSHS section 5.2 / Fig. 11 (rlshs-mnct run per seed)
+  scenario: rlshs-mnct
+  grid_spacing_m: 2.0e-4
+  grid_spacing_m_quick: 4.0e-4

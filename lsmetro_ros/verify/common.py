@@ -122,8 +122,10 @@ def seed_stats(values) -> dict[str, float]:
 # ------------------------------------------------------------------ scenario edits
 
 def reduced_scenario(scenario, *, stations: int | None = None, viewpoints: int | None = None,
-                     dwell_s: float | None = None, ics_scale: float | None = None):
-    """A copy of a scenario with fewer AGV stations / viewpoints, another dwell time (more
+                     scans: int | None = None, dwell_s: float | None = None,
+                     ics_scale: float | None = None):
+    """A copy of a scenario with fewer AGV stations / viewpoints / scans per viewpoint,
+    another dwell time (more
     or fewer ICS pose shots per scan) or the ICS nests spread ``ics_scale`` times wider
     about their centroid (the what-ifs of the report)."""
     from lsmetro_ros.sim.scenario import load_scenario
@@ -134,6 +136,10 @@ def reduced_scenario(scenario, *, stations: int | None = None, viewpoints: int |
         plan['stations'] = list(plan['stations'])[:stations]
     if viewpoints is not None:
         plan['stations'] = [{**s, 'viewpoints': list(s['viewpoints'])[:viewpoints]}
+                            for s in plan['stations']]
+    if scans is not None:
+        plan['stations'] = [{**s, 'viewpoints': [{**v, 'scans': min(int(scans), v['scans'])}
+                                                 for v in s['viewpoints']]}
                             for s in plan['stations']]
     if dwell_s is not None:
         plan['timing'] = {**plan['timing'], 'dwell_s': float(dwell_s)}

@@ -49,11 +49,11 @@ class SeedRun:
     notes: list[str] = field(default_factory=list)
 
 
-def _calibrations(seed: int, cfg: dict, say) -> tuple[dict, list[str]]:
+def _calibrations(seed: int, cfg: dict, say, **kw) -> tuple[dict, list[str]]:
     """``{method: (T_ics_scanner, cov, report)}`` from the calibration pipeline, or {} and
     the reason."""
     from lsmetro_ros.verify import calib_adapter
-    return calib_adapter.rlshs_calibrations(seed, cfg, say)
+    return calib_adapter.rlshs_calibrations(seed, cfg, say, **kw)
 
 
 def sse_config(cfg: dict) -> dict:
@@ -100,11 +100,12 @@ def run_sse_cell(seed: int, cfg: dict, *, extrinsics: dict, scenario=None,
 
 
 def run_seed(seed: int, cfg: dict, *, quick: bool = False, tracker_noise_scale: float = 1.0,
-             say=None) -> SeedRun:
+             calibrate: bool = True, say=None) -> SeedRun:
     """Field, calibration and SSE of one seed (see the module docstring).
 
     tracker_noise_scale : multiplies the simulated tracker noise (a what-if and a test that
     the rows are computed: the errors must grow with it).
+    calibrate : run the rlshs-mnct calibration (else the true T_ics_scanner, said so).
     """
     from lsmetro_ros.sim.cell import Cell
 
@@ -115,8 +116,12 @@ def run_seed(seed: int, cfg: dict, *, quick: bool = False, tracker_noise_scale: 
                                       tracker_noise_scale=tracker_noise_scale),
                                  sigma_scale=tracker_noise_scale)
     run.field_build, run.field_report = b, b.report
-    say(f'seed {seed}: calibration (rlshs-mnct)')
-    cals, why = _calibrations(seed, cfg, say)
+    if calibrate:
+        say(f'seed {seed}: calibration (rlshs-mnct), 3 methods')
+        cals, why = _calibrations(seed, cfg, say, tracker_noise_scale=tracker_noise_scale,
+                                  quick=quick)
+    else:
+        cals, why = {}, ['not available: calibration skipped (calibrate=False)']
     run.calibration = cals
     run.notes += why
     true_cal = Cell('rlshs-sse', seed=seed).true_calibration()
