@@ -6,6 +6,7 @@ from scipy.spatial.transform import Rotation
 from lsmetro_ros.core import globalize as G
 from lsmetro_ros.core.se3 import (
     boxplus,
+    log_so3,
     make_transform,
     point_covariance_from_pose,
     q_xyzw_from_R,
@@ -194,7 +195,7 @@ def test_pose_buffer_interpolates_never_extrapolates_and_orders():
         buf.add(_pose(1_010_000_000, T1))
     T, _ = buf.interpolate(1_025_000_000)
     np.testing.assert_allclose(T[:3, 3], (T0[:3, 3] + T1[:3, 3]) / 2, atol=1e-12)
-    d = G.log_so3(T[:3, :3] @ T0[:3, :3].T)
+    d = log_so3(T[:3, :3] @ T0[:3, :3].T)
     np.testing.assert_allclose(d, [0, 0, 1e-3], atol=1e-9)
     for t in (999_999_999, 1_050_000_001):
         with pytest.raises(G.CloudRejected, match='no_pose'):
@@ -207,20 +208,27 @@ def test_pose_buffer_interpolates_never_extrapolates_and_orders():
 
 def test_stability_gate():
     T0 = _T(2)
+    cov = np.diag([10e-6] * 3 + [20e-6] * 3) ** 2
     buf = G.PoseBuffer(max_gap_ns=20_000_000)
     rng = np.random.default_rng(0)
-    for k in range(40):   # 10 ms poses with 2 um jitter, then a 200 um move at k = 30
+    for k in range(40):   # 10 ms poses with their noise, then a 200 um move at k = 30
         shift = 200e-6 if k >= 30 else 0.0
-        buf.add(_pose(k * 10_000_000, boxplus(T0, [shift + rng.normal(0, 2e-6), 0, 0,
-                                                   0, 0, 0])))
-    ok = buf.lookup(100_000_000, exposure_ns=80_000_000, max_motion_m=20e-6,
-                    max_motion_rad=20e-6)
-    assert ok.motion_m < 20e-6 and ok.station == 'tracker_1'
-    with pytest.raises(G.CloudRejected, match='unstable'):
-        buf.lookup(270_000_000, exposure_ns=80_000_000, max_motion_m=20e-6,
-                   max_motion_rad=20e-6)
+        noise = rng.multivariate_normal(np.zeros(6), cov)
+        buf.add(_pose(k * 10_000_000, boxplus(T0, noise + [shift, 0, 0, 0, 0, 0]), cov=cov))
+    ok = buf.lookup(100_000_000, exposure_ns=80_000_000, max_chi2=22.46)
+    assert ok.chi2 < 22.46 and ok.station == 'tracker_1' and ok.motion_m < 100e-6
+    with pytest.raises(G.CloudRejected, match='unstable'):    # the move, beyond the noise
+        buf.lookup(270_000_000, exposure_ns=80_000_000, max_chi2=22.46)
+    with pytest.raises(G.CloudRejected, match='unstable'):    # an absolute limit
+        buf.lookup(100_000_000, exposure_ns=80_000_000, max_motion_m=1e-6)
+    buf.lookup(270_000_000, exposure_ns=80_000_000, max_motion_m=1e-3)   # gate off
     with pytest.raises(G.CloudRejected, match='no_pose'):   # window runs past the newest
         buf.lookup(380_000_000, exposure_ns=80_000_000)
+    sparse = G.PoseBuffer(max_gap_ns=3_000_000_000)   # stop-and-scan: a pose every 2 s
+    sparse.add(_pose(0, T0, cov=cov))
+    sparse.add(_pose(2_000_000_000, boxplus(T0, [0, 0, 1e-3, 0, 0, 0]), cov=cov))
+    with pytest.raises(G.CloudRejected, match='unstable'):   # moved between the two poses
+        sparse.lookup(1_000_000_000, exposure_ns=200_000_000, max_chi2=22.46)
 
 
 def test_scanner_pose_world_composes_and_refuses_unknown_station():

@@ -47,7 +47,8 @@ def _start(calib, field, *extra):
     cmd = [sys.executable, '-m', 'lsmetro_ros.nodes.globalizer', '--ros-args',
            '-p', f'calibration_file:={calib}', '-p', f'field_file:={field}',
            '-p', 'use_sim_time:=false', '-p', 'diagnostics_period_s:=0.2',
-           '-p', 'max_wait_s:=0.5', '-p', 'reload_check_period_s:=0.2', *extra]
+           '-p', 'max_wait_s:=0.5', '-p', 'reload_check_period_s:=0.2',
+           '-p', 'max_pose_gap_s:=0.1', *extra]
     return subprocess.Popen(cmd, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
 

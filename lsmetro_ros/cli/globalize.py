@@ -37,11 +37,13 @@ def register(sub) -> None:
     p.add_argument('--uncertainty', default='none', choices=['none', 'sigma', 'covariance'])
     p.add_argument('--scanner-sigma', type=float, default=0.0, metavar='M',
                    help='isotropic scanner point noise (m, 1 sigma) for the uncertainty fields')
-    p.add_argument('--max-pose-gap', type=float, default=0.1, metavar='S')
+    p.add_argument('--max-pose-gap', type=float, default=3.0, metavar='S')
     p.add_argument('--exposure', type=float, default=0.0, metavar='S',
                    help='exposure when the bag has no /scanner/info (s)')
-    p.add_argument('--stability-translation', type=float, default=50e-6, metavar='M')
-    p.add_argument('--stability-rotation', type=float, default=50e-6, metavar='RAD')
+    p.add_argument('--stability-translation', type=float, default=200e-6, metavar='M')
+    p.add_argument('--stability-rotation', type=float, default=2e-3, metavar='RAD')
+    p.add_argument('--stability-chi2', type=float, default=22.46, metavar='X',
+                   help='Mahalanobis gate on the motion between poses (0: off)')
     p.set_defaults(func=run)
 
 
@@ -139,6 +141,7 @@ def run(args) -> int:
         uncertainty=args.uncertainty, scanner_sigma_m=args.scanner_sigma,
         max_pose_gap_ns=int(args.max_pose_gap * 1e9), exposure_ns=int(args.exposure * 1e9),
         max_motion_m=args.stability_translation, max_motion_rad=args.stability_rotation,
+        max_chi2=args.stability_chi2 if args.stability_chi2 > 0 else float('inf'),
         max_pending=1_000_000)
     rep = globalize_bag(args.bag, args.out, calib=args.calib, field=args.field,
                         cloud_topic=args.cloud_topic, pose_topic=args.pose_topic, config=cfg)

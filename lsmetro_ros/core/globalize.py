@@ -39,9 +39,9 @@ import numpy as np
 
 from lsmetro_ros.core.se3 import (
     R_from_q_xyzw,
+    boxminus,
     compose_covariance,
     interpolate_pose,
-    log_so3,
     make_transform,
     skew,
 )
@@ -548,6 +548,7 @@ class PoseLookup:
     station: str
     motion_m: float = 0.0
     motion_rad: float = 0.0
+    chi2: float = 0.0
 
 
 class PoseBuffer:
@@ -630,35 +631,50 @@ class PoseBuffer:
         return interpolate_pose(a.T, b.T, alpha), (1 - alpha) * a.cov + alpha * b.cov
 
     def lookup(self, stamp_ns: int, *, exposure_ns: int = 0, max_motion_m: float = np.inf,
-               max_motion_rad: float = np.inf) -> PoseLookup:
+               max_motion_rad: float = np.inf, max_chi2: float = np.inf) -> PoseLookup:
         """The pose at ``stamp_ns`` after the stability gate over the exposure window.
 
-        The window is ``stamp_ns +- exposure_ns / 2``; every pose sample inside it and the
-        interpolated poses at its two ends must lie within ``max_motion_m`` (translation)
-        and ``max_motion_rad`` (rotation angle) of the pose at ``stamp_ns``, and the whole
-        window must be covered by samples no more than ``max_gap_ns`` apart. Raises
-        :class:`CloudRejected` (``no_pose``, ``pose_gap``, ``unstable``).
+        The window is ``stamp_ns +- exposure_ns / 2``. The gate looks at the pose samples
+        from the last one at or before the window's start to the first one at or after its
+        end (the tracker's stability check before and after a scan, RLSHS Sec. 2.1): between
+        each consecutive pair the motion ``delta = boxminus(T_b, T_a)`` must stay within
+        ``max_motion_m`` (translation) and ``max_motion_rad`` (rotation angle), and its
+        Mahalanobis distance ``delta^T (cov_a + cov_b)^-1 delta`` within ``max_chi2``
+        (motion beyond the poses' own noise; chi-square with 6 degrees of freedom), and no
+        two are more than ``max_gap_ns`` apart. Raises :class:`CloudRejected`
+        (``no_pose``, ``pose_gap``, ``unstable``).
         """
         stamp_ns = int(stamp_ns)
         T, cov = self.interpolate(stamp_ns)
-        motion_m = motion_rad = 0.0
-        half = int(exposure_ns) // 2
-        if half > 0:
-            t0, t1 = stamp_ns - half, stamp_ns + half
-            ends = [self.interpolate(t0)[0], self.interpolate(t1)[0]]
-            lo, _ = self._bracket(t0)
-            _, hi = self._bracket(t1)
-            inside = [self._samples[i].T for i in range(lo, hi + 1)
-                      if t0 <= self._samples[i].stamp_ns <= t1]
-            Rt = T[:3, :3].T
-            for Tk in ends + inside:
-                motion_m = max(motion_m, float(np.linalg.norm(Tk[:3, 3] - T[:3, 3])))
-                motion_rad = max(motion_rad, float(np.linalg.norm(log_so3(Tk[:3, :3] @ Rt))))
-            if motion_m > max_motion_m or motion_rad > max_motion_rad:
-                raise CloudRejected('unstable', f'{motion_m * 1e6:.1f} um / {motion_rad * 1e6:.1f}'
-                                    f' urad over the exposure > {max_motion_m * 1e6:.1f} um / '
-                                    f'{max_motion_rad * 1e6:.1f} urad')
-        return PoseLookup(T, cov, self._samples[0].frame, motion_m, motion_rad)
+        half = max(int(exposure_ns) // 2, 0)
+        t0, t1 = stamp_ns - half, stamp_ns + half
+        self.interpolate(t0)
+        self.interpolate(t1)
+        s = self._samples
+        lo = self._bracket(t0)[0]             # last sample at or before the window's start
+        l1, h1 = self._bracket(t1)
+        hi = l1 if s[l1].stamp_ns == t1 else h1   # first sample at or after its end
+        motion_m = motion_rad = chi2 = 0.0
+        for i in range(lo, hi):
+            a, b = s[i], s[i + 1]
+            if b.stamp_ns - a.stamp_ns > self.max_gap_ns:
+                raise CloudRejected('pose_gap', f'{(b.stamp_ns - a.stamp_ns) / 1e6:.1f} ms '
+                                    f'between poses > {self.max_gap_ns / 1e6:.1f} ms')
+            d = boxminus(b.T, a.T)
+            motion_m = max(motion_m, float(np.linalg.norm(d[:3])))
+            motion_rad = max(motion_rad, float(np.linalg.norm(d[3:])))
+            if np.isfinite(max_chi2):
+                C = a.cov + b.cov
+                try:
+                    chi2 = max(chi2, float(d @ np.linalg.solve(C, d)))
+                except np.linalg.LinAlgError:
+                    chi2 = max(chi2, float(d @ np.linalg.pinv(C) @ d))
+        if motion_m > max_motion_m or motion_rad > max_motion_rad or chi2 > max_chi2:
+            raise CloudRejected('unstable', f'{motion_m * 1e6:.1f} um / {motion_rad * 1e6:.1f} '
+                                f'urad, chi2 {chi2:.1f} between poses over the exposure '
+                                f'(limits {max_motion_m * 1e6:.1f} um / '
+                                f'{max_motion_rad * 1e6:.1f} urad / chi2 {max_chi2:.1f})')
+        return PoseLookup(T, cov, s[0].frame, motion_m, motion_rad, chi2)
 
 
 # --- the composed pose ---------------------------------------------------------------------
@@ -714,10 +730,11 @@ class GlobalizerConfig:
     precision: str = 'f8'
     uncertainty: str = 'none'
     scanner_sigma_m: float = 0.0
-    max_pose_gap_ns: int = 100_000_000
+    max_pose_gap_ns: int = 3_000_000_000
     exposure_ns: int = 0
-    max_motion_m: float = 50e-6
-    max_motion_rad: float = 50e-6
+    max_motion_m: float = 200e-6
+    max_motion_rad: float = 2e-3
+    max_chi2: float = 22.46      # chi-square, 6 dof, p = 0.999
     max_pending: int = 8
     pose_history_ns: int = 10_000_000_000
 
@@ -867,7 +884,8 @@ class Globalizer:
         try:
             look = self.poses.lookup(h.stamp_ns, exposure_ns=self._exposure_ns(h.stamp_ns),
                                      max_motion_m=cfg.max_motion_m,
-                                     max_motion_rad=cfg.max_motion_rad)
+                                     max_motion_rad=cfg.max_motion_rad,
+                                     max_chi2=cfg.max_chi2)
             T_ws, cov_ws = scanner_pose_world(ext, look.station, look.T, look.cov)
         except CloudRejected as e:
             self.drop(e.reason, e.detail)

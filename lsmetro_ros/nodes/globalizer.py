@@ -40,10 +40,11 @@ DEFAULTS = {
     'output_precision': 'float64',
     'uncertainty': 'none',
     'scanner_sigma_m': 0.0,
-    'max_pose_gap_s': 0.1,
+    'max_pose_gap_s': 3.0,
     'exposure_s': 0.0,
-    'stability_translation_m': 50e-6,
-    'stability_rotation_rad': 50e-6,
+    'stability_translation_m': 200e-6,
+    'stability_rotation_rad': 2e-3,
+    'stability_chi2': 22.46,
     'max_wait_s': 1.0,
     'max_pending': 8,
     'pose_history_s': 10.0,
@@ -177,6 +178,7 @@ class GlobalizerNode(Node):
             exposure_ns=int(float(p['exposure_s']) * 1e9),
             max_motion_m=float(p['stability_translation_m']),
             max_motion_rad=float(p['stability_rotation_rad']),
+            max_chi2=float(p['stability_chi2']) if p['stability_chi2'] > 0 else float('inf'),
             max_pending=int(p['max_pending']),
             pose_history_ns=int(float(p['pose_history_s']) * 1e9))
 
