@@ -77,7 +77,10 @@ class FeatureNode(Node):
         self.create_subscription(PoseWithCovarianceStamped, self.p['pose_topic'],
                                  self._on_pose, C.qos_subscriber(200))
         self.diag = C.Diagnostics(self, 'features')
-        self.create_timer(1.0, self._publish_diag)
+        # health goes out on wall time: it must not stop when the sim clock does
+        from rclpy.clock import Clock, ClockType
+
+        self.create_timer(1.0, self._publish_diag, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.processed = 0
 
     def _load_extrinsics(self) -> None:
@@ -184,7 +187,7 @@ class FeatureNode(Node):
     def _publish_diag(self) -> None:
         self.diag.values.update(features=len(self.map), clouds=self.processed)
         self.diag.set(self.diag.OK, f'{len(self.map)} features from {self.processed} clouds')
-        self.diag.publish()
+        self.diag.publish(stamp_ns=self.get_clock().now().nanoseconds)
 
 
 def features_array(features) -> np.ndarray:
