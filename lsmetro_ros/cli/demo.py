@@ -25,7 +25,6 @@ files are replaced atomically, its bags rewritten).  Example::
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shutil
 import signal
