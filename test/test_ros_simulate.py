@@ -138,11 +138,16 @@ def test_simulate_same_seed_same_values(bag_dir, tmp_path):
     assert _canonical('/tracker/measurements', M.POINTCLOUD2, other.payload) != mine[1]
 
 
-def test_simulate_refuses_non_empty_out(tmp_path):
+def test_simulate_refuses_non_empty_out(tmp_path, capsys):
+    from lsmetro_ros.cli import main
+
     (tmp_path / 'keep.txt').write_text('x')
-    r = lsmetro('simulate', SCENARIO, '--out', str(tmp_path), timeout=60)
-    assert r.returncode == 1
-    assert r.stderr.startswith('error:') and '--force' in r.stderr
+    assert main(['simulate', SCENARIO, '--out', str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith('error:') and '--force' in err
     assert (tmp_path / 'keep.txt').exists()
-    r = lsmetro('simulate', 'no-such-scenario', '--out', str(tmp_path / 'new'), timeout=60)
-    assert r.returncode == 1 and 'error:' in r.stderr and 'no-such-scenario' in r.stderr
+    assert main(['simulate', 'no-such-scenario', '--out', str(tmp_path / 'new')]) == 1
+    err = capsys.readouterr().err
+    assert 'error:' in err and 'no-such-scenario' in err
+    assert main(['simulate', SCENARIO, '--out', str(tmp_path / 'new'), '--rate', '0']) == 1
+    assert '--rate' in capsys.readouterr().err

@@ -151,6 +151,10 @@ def spin_until_shutdown(node: Node, executor=None) -> None:
             executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # rclpy may fail a take while the signal handler shuts the context down
+        if node.context.ok():
+            raise
 
 
 # --- simulated instruments ----------------------------------------------------------------
@@ -272,6 +276,8 @@ def run_node(node_cls, args=None) -> None:
     try:
         node = node_cls()
         spin_until_shutdown(node)
+    except KeyboardInterrupt:   # Ctrl-C while the node was still being built
+        pass
     finally:
         if node is not None:
             node.destroy_node()
