@@ -303,6 +303,15 @@ def write_truth_files(cell, out: Path, *, scenario: str, seed: int) -> None:
     if isinstance(fld, Field):
         fld.provenance = {**prov, **(fld.provenance or {})}
         write_field(out / 'field_true.yaml', fld)
+    certs = _optional(cell, 'certificates')
+    if certs:
+        # what a user has on paper: the CMM certificates of the artifacts and of the rig
+        # (bars, MNCT, metric tool, ICS nests); the field builder and the calibration read
+        # them from here (not truth: nothing of the run's ground truth is in it)
+        write_yaml_atomic(out / 'certificates.yaml', _plain({
+            'format': 'lsmetro-certificates', 'version': 1,
+            'provenance': provenance('CMM certificates of the simulated artifacts'),
+            **certs}))
 
 
 def _optional(cell, method: str):
