@@ -1,0 +1,275 @@
+"""The iGPS paper (Han et al., Sensors 2024) reproduced: Experiment I and what needs more.
+
+Experiment I on ``igps-cal`` (per seed):
+
+* **Table 1 (alignment)**: the tracker measures the 4 monuments (3 repeats), the iGPS
+  measures their receivers at every epoch; the iGPS frame is aligned to the tracker's from
+  the time-averaged monument positions - paper's method: unweighted best fit (Umeyama);
+  lsmetro: covariance-weighted rigid registration (errors in both, core/registration.py).
+  The alignment error of a measurement is ``|T_tracker_igps p_igps - p_tracker|`` for a
+  single-epoch iGPS measurement (10 epochs per monument), as Table 1's 3D column.
+* **Table 2 (calibration error, eq. 13)**: the sphere centre probed by the tracker's SMR
+  (eq. 4) against the centre fitted in each scan, mapped by ``T_tracker_igps @ T_igps_ics(t)
+  @ T_ics_scanner``; max / mean / std over the scans.  Needs the M-A / M-B calibrations
+  (core/calibration.calibrate_igps); until those are available the row reports the chain
+  with the *true* ``T_ics_scanner`` (the floor set by the iGPS and the scans) and the M-A /
+  M-B rows say "not available".
+
+Experiments II-III (Tables 3-6: the board / a sphere at 5-6 m and 12-14 m from the tracker,
+16 distances) need those calibrations and board positions beyond ``igps-cal``; their rows say
+so.  Table 7 compares the paper's own numbers with other methods; our rows for it are the
+Experiment I-III numbers above.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from lsmetro_ros.core import verify as vf
+from lsmetro_ros.core.se3 import transform_points
+from lsmetro_ros.errors import DegenerateError
+from lsmetro_ros.verify import common as cm
+
+PAPER = 'iGPS'
+TABLE1 = {'mean': 0.04654, 'max': 0.06877}           # 3D column of Table 1, mm
+TABLE2 = {'M-A': (0.0798, 0.0708, 0.0065), 'M-B': (0.1300, 0.1140, 0.0093)}   # max avg std
+TABLE4 = {'M-A': (0.1455, 0.1189, 0.0184), 'M-B': (0.2071, 0.1826, 0.0196)}
+TABLE6 = {'M-A': (0.1476, 0.1216, 0.0167), 'M-B': (0.1959, 0.1657, 0.0212)}
+KIND_MONUMENT, KIND_SPHERE = 4, 3
+
+
+def _rows_by(events, topic):
+    return [(e.t_ns, e.payload) for e in events if e.topic == topic]
+
+
+def _tracker_targets(events, kind):
+    rows = cm.tracker_rows(events)
+    m = rows['kind'] == kind
+    out: dict[int, list] = {}
+    for k in np.flatnonzero(m):
+        C = np.array([[rows['cov_xx'][k], rows['cov_xy'][k], rows['cov_xz'][k]],
+                      [rows['cov_xy'][k], rows['cov_yy'][k], rows['cov_yz'][k]],
+                      [rows['cov_xz'][k], rows['cov_yz'][k], rows['cov_zz'][k]]])
+        out.setdefault(int(rows['target_id'][k]), []).append(
+            (np.array([rows['x'][k], rows['y'][k], rows['z'][k]]), C))
+    return out
+
+
+def _receiver_series(events, ids):
+    """``{receiver id: (times (M,), xyz (M, 3), cov (M, 3, 3))}`` of the iGPS epochs."""
+    out: dict[int, list] = {i: [] for i in ids}
+    for t, p in _rows_by(events, '/igps/receivers'):
+        for k, rid in enumerate(np.asarray(p['receiver_id'])):
+            if int(rid) in out:
+                C = np.array([[p['cov_xx'][k], p['cov_xy'][k], p['cov_xz'][k]],
+                              [p['cov_xy'][k], p['cov_yy'][k], p['cov_yz'][k]],
+                              [p['cov_xz'][k], p['cov_yz'][k], p['cov_zz'][k]]])
+                out[int(rid)].append((t, np.array([p['x'][k], p['y'][k], p['z'][k]]), C))
+    return {i: (np.array([a[0] for a in v]), np.array([a[1] for a in v]),
+                np.array([a[2] for a in v])) for i, v in out.items() if v}
+
+
+def alignment(events, *, epochs_per_point: int = 10) -> dict[str, Any]:
+    """Table 1: align igps -> tracker on the monuments; per-measurement alignment errors."""
+    from lsmetro_ros.core.fusion import fuse_points
+    from lsmetro_ros.core.registration import rigid_transform, weighted_rigid
+
+    trk = _tracker_targets(events, KIND_MONUMENT)
+    ser = _receiver_series(events, trk)
+    ids = sorted(set(trk) & set(ser))
+    if len(ids) < 3:
+        raise DegenerateError(f'{len(ids)} monuments seen by both the tracker and the iGPS (< 3)')
+    pt = {i: fuse_points(np.array([x for x, _ in trk[i]]), np.array([c for _, c in trk[i]]))
+          for i in ids}
+    pg = {i: fuse_points(ser[i][1], ser[i][2]) for i in ids}
+    A = np.array([pt[i][0] for i in ids])
+    B = np.array([pg[i][0] for i in ids])
+    out = {}
+    for method in ('paper', 'lsmetro'):
+        if method == 'paper':
+            T = rigid_transform(B, A)
+            cov_T = None
+        else:
+            r = weighted_rigid(B, A, cov_b=np.array([pg[i][1] for i in ids]),
+                               cov_a=np.array([pt[i][1] for i in ids]))
+            T, cov_T = r.T_a_b, r.cov
+        e3, sig = [], []
+        for i in ids:
+            t, x, C = ser[i]
+            pick = np.linspace(0, len(t) - 1, min(epochs_per_point, len(t))).astype(int)
+            d = transform_points(T, x[pick]) - pt[i][0]
+            e3.extend(np.linalg.norm(d, axis=1))
+            R = T[:3, :3]
+            for k in pick:
+                S = R @ C[k] @ R.T + pt[i][1]
+                if cov_T is not None:
+                    from lsmetro_ros.core.se3 import point_covariance_from_pose
+                    S = S + point_covariance_from_pose(T, cov_T, x[k][None])[0]
+                sig.append(np.sqrt(np.trace(S)))
+        out[method] = {'e3d': np.array(e3), 'sigma3d': np.array(sig), 'T_tracker_igps': T}
+    return out
+
+
+def sphere_errors(cell, events, *, T_tracker_igps, T_ics_scanner, sphere_id: int = 601,
+                  sigma: float | None = 1.0e-5, max_gap_ns: int = 200_000_000,
+                  pose_mode: str = 'nearest'):
+    """Table 2 (eq. 13): probed centre vs the centre from each scan through the iGPS chain.
+
+    pose_mode ``nearest``: the i5IS sensor pose of the epoch nearest the scan; ``dwell``: the
+    covariance-weighted fusion of every epoch while the robot rested (lsmetro).
+    Returns the (K,) 3D errors (m) of the scans that saw ``sphere_id``.
+    """
+    from lsmetro_ros.core.sphere_fit import fit_probed_sphere, fit_spheres
+    from lsmetro_ros.verify import centres as ce
+
+    cert = cell.certificates()
+    board = next(a for a in cert['artifacts'].values()
+                 if str(sphere_id) in {str(k) for k in a.get('radii', {})})
+    radius = float({str(k): v for k, v in board['radii'].items()}[str(sphere_id)])
+    probes = _tracker_targets(events, KIND_SPHERE).get(sphere_id, [])
+    if len(probes) < 4:
+        raise DegenerateError(f'sphere {sphere_id}: {len(probes)} probe points (< 4)')
+    smr_r = cell.scenario.plan['survey'][-1].get('smr_radius', 0.00635)
+    c_trk = fit_probed_sphere(np.array([x for x, _ in probes]), sphere_radius=radius,
+                              probe_radius=smr_r).centre
+    poses = _rows_by(events, '/igps/sensor_pose')
+    pt = np.array([t for t, _ in poses])
+    errs = []
+    for t, p in _rows_by(events, '/scanner/points'):
+        k = int(np.argmin(np.abs(pt - t))) if len(pt) else -1
+        if k < 0 or abs(pt[k] - t) > max_gap_ns:
+            continue
+        c = p['cloud']
+        xyz = np.stack([c['x'], c['y'], c['z']], axis=1).astype(np.float64)
+        try:
+            fits = fit_spheres(xyz, nominal_radius=radius, known_radius=True, sigma=sigma)
+        except DegenerateError:
+            continue
+        T_ig_ics = np.asarray(poses[k][1]['T'])
+        if pose_mode == 'dwell':
+            rest = [(a, b) for a, b in ce._rest_intervals(
+                [(e.t_ns, e.topic, e.payload) for e in events]) if a <= t < b]
+            if rest:
+                a, b = rest[0]
+                sel = [q for tq, q in poses if a <= tq < b]
+                if len(sel) > 1:
+                    T_ig_ics, _ = ce.fuse_poses([np.asarray(q['T']) for q in sel],
+                                                [np.asarray(q['covariance']) for q in sel])
+        T = T_tracker_igps @ T_ig_ics @ T_ics_scanner
+        cw = [transform_points(T, f.centre[None])[0] for f in fits]
+        d = [np.linalg.norm(x - c_trk) for x in cw]
+        if d and min(d) < 0.01:
+            errs.append(min(d))
+    return np.array(errs)
+
+
+def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 1.0,
+             say=None) -> dict[str, Any]:
+    from lsmetro_ros.sim.cell import Cell
+
+    say = say or (lambda m: None)
+    c = cfg.get('igps', {})
+    grid = c.get('grid_spacing_m_quick' if quick else 'grid_spacing_m')
+    scen = cm.reduced_scenario('igps-cal', viewpoints=4) if quick else 'igps-cal'
+    cell = Cell(scen, seed=seed, grid_spacing_m=grid, tracker_noise_scale=noise_scale)
+    events = cell.events()
+    al = alignment(events, epochs_per_point=int(c.get('epochs_per_point', 10)))
+    say(f'seed {seed}: alignment mean 3D {np.mean(al["lsmetro"]["e3d"]) * 1e3:.4f} mm')
+    out = {'seed': seed, 'alignment': al, 'notes': []}
+    T_true = cell.true_calibration().T_ics_scanner
+    for mode, lab in (('nearest', 'paper'), ('dwell', 'lsmetro')):
+        out[f'sphere_floor_{lab}'] = sphere_errors(
+            cell, events, T_tracker_igps=al[lab]['T_tracker_igps'], T_ics_scanner=T_true,
+            pose_mode=mode)
+    out['sphere_floor'] = out['sphere_floor_lsmetro']
+    return out
+
+
+def rows_from_runs(runs) -> list[cm.Row]:
+    rows = []
+    n = len(runs)
+    for stat in ('mean', 'max'):
+        vals = {}
+        for m in ('paper', 'lsmetro'):
+            f = np.mean if stat == 'mean' else np.max
+            vals[m] = cm.seed_stats([f(r['alignment'][m]['e3d']) * 1e3 for r in runs])
+        crlb = cm.seed_stats([np.mean(r['alignment']['lsmetro']['sigma3d']) * 1e3
+                              for r in runs])['mean'] if stat == 'mean' else None
+        rows.append(cm.Row(PAPER, f'Table 1 alignment error 3D, {stat}', TABLE1[stat],
+                           vals['paper']['mean'], vals['lsmetro']['mean'], crlb,
+                           note='CRLB column: mean predicted 3D sigma' if crlb else '',
+                           detail={'seeds': n}))
+    floor = np.concatenate([r['sphere_floor_lsmetro'] for r in runs])
+    floor_p = np.concatenate([r['sphere_floor_paper'] for r in runs])
+    for table, ref, what in (('Table 2 (Experiment I)', TABLE2, ''),
+                             ('Table 4 (Experiment II)', TABLE4, ' and board positions at '
+                              '5-6 m / 12-14 m (beyond igps-cal)'),
+                             ('Table 6 (Experiment III)', TABLE6, ' and sphere postures at '
+                              '5-6 m / 12-14 m (beyond igps-cal)')):
+        for meth, (mx, avg, sd) in ref.items():
+            for stat, pv in (('max', mx), ('avg', avg), ('std', sd)):
+                rows.append(cm.missing(
+                    PAPER, f'{table} {meth} error {stat}', pv,
+                    'iGPS calibration methods igps-tracker (M-A) / igps-no-tracker (M-B) '
+                    '(core/calibration.calibrate_igps)' + what))
+    if floor.size and floor_p.size:
+        st, sp = vf.error_statistics(floor), vf.error_statistics(floor_p)
+        for stat in ('max', 'avg', 'std'):
+            rows.append(cm.Row(PAPER, f'Table 2 chain floor (true T_ics_scanner) error {stat}',
+                               None, sp[stat] * 1e3, st[stat] * 1e3, None,
+                               note='not a paper method: the iGPS + scan chain with the true '
+                                    'calibration (the best any calibration can give); '
+                                    'paper column: one iGPS epoch per scan, lsmetro: epochs '
+                                    'of the resting robot fused',
+                               detail={'n': st['n'], 'seeds': n}))
+    for exp in ('I', 'II', 'III'):
+        rows.append(cm.missing(PAPER, f'Table 7 comparison, M-A / M-B Experiment {exp}', None,
+                               'the M-A / M-B rows of Tables 2, 4, 6 above'))
+    return rows
+
+
+def reproduce(out_dir, *, seeds: int = 3, quick: bool = False, config: str = 'igps',
+              first_seed: int = 1, noise_scale: float = 1.0, say=None):
+    from lsmetro_ros.report import figures as fg
+    from lsmetro_ros.report.writer import write_report
+
+    cfg = cm.load_config(config)
+    runs = [run_seed(s, cfg, quick=quick, noise_scale=noise_scale, say=say)
+            for s in range(first_seed, first_seed + seeds)]
+    rows = rows_from_runs(runs)
+
+    def figures(d):
+        z = {m: np.concatenate([r['alignment'][m]['e3d'] / r['alignment']['lsmetro']['sigma3d']
+                                for r in runs]) for m in ('paper', 'lsmetro')}
+        fg.normalised_histogram(d / 'alignment.png', z,
+                                title='iGPS-tracker alignment: 3D error / predicted 3D sigma')
+        return [('alignment.png', 'Table 1: alignment errors normalised by the predicted '
+                 '3D sigma (a chi distribution with 3 dof is expected, mean 1.6)')]
+
+    write_report(out_dir, title='iGPS paper reproduced in simulation', rows=rows,
+                 sections=[('Procedure', __doc__.split('\n\n', 1)[1])], figures=figures,
+                 method='lsmetro reproduce igps',
+                 extra={'paper': PAPER, 'seeds': list(range(first_seed, first_seed + seeds))})
+    return rows, runs
+
+
+def igps_test(*, bag=None, scenario='igps-cal', seed: int = 1, config: str = 'igps',
+              mpe_limit_mm: float | None = None, progress=None) -> dict[str, Any]:
+    """``lsmetro verify igps``: Experiment I alignment (and the chain floor) within the MPE."""
+    cfg = cm.load_config(config)
+    lim = float(mpe_limit_mm if mpe_limit_mm is not None else
+                cfg.get('igps', {}).get('mpe_limit_mm', 0.2))
+    r = run_seed(seed, cfg, say=progress)
+    e = r['alignment']['lsmetro']['e3d'] * 1e3
+    fl = r['sphere_floor'] * 1e3
+    allv = np.concatenate([e, fl])
+    return {'test': 'igps', 'procedure': __doc__.split('\n\n')[1],
+            'criterion': f'every alignment / sphere error <= {lim:.3f} mm',
+            'passed': bool(allv.size and np.all(allv <= lim)),
+            'results': {'mpe_mm': float(allv.max()) if allv.size else None,
+                        'alignment_mean_mm': float(e.mean()),
+                        'alignment_max_mm': float(e.max()),
+                        'sphere_floor_mean_mm': float(fl.mean()) if fl.size else None,
+                        'note': 'M-A / M-B calibrations not available: sphere errors use the '
+                                'true T_ics_scanner'}}
