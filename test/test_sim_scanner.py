@@ -163,3 +163,24 @@ def test_wrong_scanner_spec_refused(tmp_path, mutate, match):
     p.write_text(yaml.safe_dump(data))
     with pytest.raises(FileFormatError, match=match):
         Scanner(str(p))
+
+
+def test_per_scan_rigid_error_option(tmp_path):
+    data = yaml.safe_load(GOCATOR.read_text())
+    data['accuracy']['per_scan_translation_m'] = 5e-6
+    p = tmp_path / 'scanner.yaml'
+    p.write_text(yaml.safe_dump(data))
+    s = Scanner(str(p), grid_spacing_m=5e-4)
+    ball = sc.Sphere([1.0, 2.0, 0.5], 0.00635, name='ball')
+    shifts = []
+    for k in range(200):
+        cl, names, true_s = s.scan(T_WS, [ball], np.random.default_rng(k), with_truth=True)
+        m = names == 'ball'
+        shifts.append((_xyz(cl)[m] - true_s[m]).mean(0))
+    # the mean shift of a scan is its rigid error (the point noise averages out)
+    assert np.std(shifts, axis=0) == pytest.approx([5e-6] * 3, rel=0.2)
+    data['accuracy']['per_scan_rotation_deg'] = 5
+    p.write_text(yaml.safe_dump(data))
+    with pytest.raises(FileFormatError, match=r"accuracy.per_scan_rotation_deg': expected a "
+                       r"number <= 1"):
+        Scanner(str(p))

@@ -9,8 +9,10 @@ lies within ``|z| <= depth_range_m / 2`` and the incidence angle is below
 ``max_incidence_deg``.
 
 Noise: along the ray with ``sigma = accuracy.vde_m / coverage_k`` (the VDI/VDE figure read
-as 2 sigma), plus ``outlier_fraction`` sparse points spread uniformly in the frustum
-(RLSHS Fig. 3: "sparse spatial discrete points"); the dense background plane of Fig. 3-4
+as 2 sigma), an optional rigid error of each exposure (``accuracy.per_scan_translation_m``,
+``accuracy.per_scan_rotation_deg``, 1 sigma per axis, off by default), plus
+``outlier_fraction`` sparse points spread uniformly in the frustum (RLSHS Fig. 3: "sparse
+spatial discrete points"); the dense background plane of Fig. 3-4
 is a real surface of the scene (the plate the balls sit on) and is hit like any other.
 
 The native Gocator spacing (0.025 mm) gives over 1e6 points per 27 x 45 mm view; the
@@ -56,6 +58,11 @@ class Scanner:
         acc = rd.mapping(p, 'accuracy')
         self.sigma = rd.number(acc, 'accuracy.vde_m', positive=True, max=1e-2) / \
             spec.coverage_k
+        # optional per-exposure rigid error (1 sigma per axis; 0 = off, no draws)
+        self.scan_sigma_t = rd.number(acc, 'accuracy.per_scan_translation_m', default=0.0,
+                                      min=0.0, max=1e-3)
+        self.scan_sigma_r = np.deg2rad(rd.number(acc, 'accuracy.per_scan_rotation_deg',
+                                                 default=0.0, min=0.0, max=1.0))
         self.outlier_fraction = rd.number(p, 'outlier_fraction', default=0.005, min=0.0,
                                           max=0.5)
         self.max_incidence = np.deg2rad(rd.number(p, 'max_incidence_deg', default=75.0,
@@ -149,6 +156,10 @@ class Scanner:
             n = self.max_points
         true_s = p_s.copy()
         noisy = p_s + (self.sigma * rng.standard_normal(n))[:, None] * d_s
+        if self.scan_sigma_t > 0 or self.scan_sigma_r > 0:
+            from lsmetro_ros.core.se3 import exp_so3
+            dR = exp_so3(self.scan_sigma_r * rng.standard_normal(3))
+            noisy = noisy @ dR.T + self.scan_sigma_t * rng.standard_normal(3)
         intensity = np.clip(albedo * cos_inc + 0.02 * rng.standard_normal(n), 0.0, 1.0)
         # sparse outliers, uniform in the frustum
         n_out = rng.binomial(n, self.outlier_fraction) if n else 0
