@@ -129,3 +129,16 @@ def test_every_scan_is_bracketed_by_ics_poses_at_rest():
                 m.append(err @ np.linalg.solve(e.payload['covariance'], err))
     assert len(m) == 30
     assert 3.0 < np.mean(m) < 10.0          # chi-square(6) on average
+
+
+@pytest.mark.parametrize('name', ['rlshs-mnct', 'igps-cal'])
+def test_every_instrument_deterministic(name):
+    opts = {'grid_spacing_m': 2e-3}
+    a, b, c = Cell(name, seed=11, **opts), Cell(name, seed=11, **opts), Cell(name, seed=12,
+                                                                              **opts)
+    for inst in a.instruments:
+        if inst == 'truth':
+            continue
+        va, vb, vc = (_values(x.events(inst)) for x in (a, b, c))
+        np.testing.assert_array_equal(va, vb, err_msg=inst)
+        assert va.shape != vc.shape or np.abs(va - vc).max() > 0, inst
