@@ -309,16 +309,18 @@ def reject_gross_errors(meas: Measurements, bars: nw.Bars, *, k_sigma: float = 4
 
     Tolerance of a distance: ``tolerance_m`` if given, else ``k_sigma`` times the standard
     deviation of the measured distance (both points' covariances and the calibration sigma).
-    At most ``max_fraction`` of a bar's points (at least one) are rejected per station: when
-    more distances are out of tolerance, the noise stated for the instrument is too small or
-    the bar has moved, which no rejection of points mends; a warning entry says so (appended
-    to ``warnings``) and the adjustment's chi-square test and data snooping take over.
+    At most ``max_fraction`` of a bar's points (at least one) are rejected per station, and
+    never a GCP's measurement that would leave it with fewer than 2 stations: when more
+    distances are out of tolerance, the noise stated for the instrument is too small or the
+    bar has moved, which no rejection of points mends; a warning entry says so (appended to
+    ``warnings``) and the adjustment's chi-square test and data snooping take over.
     """
     keep = np.ones(len(meas.obs), dtype=bool)
     rejected: list[dict] = []
     if not len(bars):
         return keep, rejected
     group = nw._groups(meas.N, bars)
+    left_per_gcp = np.bincount(meas.obs.gcp, minlength=meas.N)
     for k in range(meas.S):
         rows = np.flatnonzero(meas.obs.station == k)
         row_of = {int(meas.obs.gcp[r]): int(r) for r in rows}
@@ -351,6 +353,17 @@ def reject_gross_errors(meas: Measurements, bars: nw.Bars, *, k_sigma: float = 4
                     exc[r] = exc.get(r, 0.0) + abs(dL[n]) / tol[n]
             worst = max(cnt, key=lambda r: (cnt[r], exc[r]))
             mine = np.flatnonzero(viol & ((ia == worst) | (ib == worst)))
+            gi = int(meas.obs.gcp[worst])
+            if left_per_gcp[gi] <= 2:
+                # the GCP would be left with fewer than 2 stations: no rejection mends this
+                if warnings is not None:
+                    warnings.append({
+                        'stage': 'bar-check', 'station': meas.station_names[k],
+                        'gcp': int(meas.gcp_ids[gi]),
+                        'warning': f'{len(mine)} distance(s) out of tolerance, not rejected: '
+                                   'the GCP would be left with fewer than 2 stations'})
+                alive &= (ia != worst) & (ib != worst)
+                continue
             detail = [{'other_gcp': int(meas.gcp_ids[meas.obs.gcp[ib[n] if ia[n] == worst
                                                                     else ia[n]]]),
                        'dL_mm': float(dL[n] * 1e3), 'tolerance_mm': float(tol[n] * 1e3)}
@@ -362,6 +375,7 @@ def reject_gross_errors(meas: Measurements, bars: nw.Bars, *, k_sigma: float = 4
                            f'|dL| = {max(abs(x["dL_mm"]) for x in detail):.3f} mm'),
                 'distances': detail})
             keep[worst] = False
+            left_per_gcp[gi] -= 1
             alive &= (ia != worst) & (ib != worst)
             g = int(group[meas.obs.gcp[worst]])
             done[g] = done.get(g, 0) + 1
@@ -692,6 +706,7 @@ def method_lsmetro(meas: Measurements, keep, bars: nw.Bars, T0, X0, *, datum='st
     vf = res.variance_factor
     info = {
         'variance_factor': vf, 'dof': res.dof, 'chi2_test_passed': res.chi2_test_passed,
+        'variance_factor_before_snooping': res.variance_factor_before_snooping,
         'chi2_bounds': list(res.chi2_bounds), 'iterations': res.iterations,
         'bar_mode': bar_mode, 'robust': robust,
         'residuals': residual_stats(res),
@@ -877,6 +892,7 @@ def _report(meas, keep, bars, results, rejected, method, datum, truth, bar_mode)
     rep['chi2_test_passed'] = bool(lm.info['chi2_test_passed']) if lm is not None else None
     if lm is not None:
         rep['chi2_bounds'] = lm.info['chi2_bounds']
+        rep['variance_factor_before_snooping'] = lm.info['variance_factor_before_snooping']
         rep['dof'] = lm.info['dof']
         rep['residuals'] = lm.info['residuals']
     return rep

@@ -464,6 +464,7 @@ class BundleResult:
     datum: str
     removed: list[dict] = field(default_factory=list)
     obs: TrackerObservations | None = None
+    variance_factor_before_snooping: float | None = None
     _system: object = field(default=None, repr=False)
     _constraint: object = field(default=None, repr=False)
 
@@ -537,12 +538,15 @@ def adjust_bundle(obs: TrackerObservations, bars: Bars, T0_world_tracker, X0_wor
     crit = float(_norm.ppf(1.0 - alpha / 2.0))
     max_removals = int(0.1 * obs.use.sum()) if max_removals is None else max_removals
     removed: list[dict] = []
+    first_vf = None
     T, X = T0.copy(), X0.copy()
     while True:
         res = _adjust_once(obs, bars, T, X, bar_mode=bar_mode, robust=robust,
                            huber_k=huber_k, max_iter=max_iter, tol=tol,
                            gcp_names=gcp_names, chi2_alpha=chi2_alpha)
         T, X = res.T_world_tracker, res.X_world
+        if first_vf is None:
+            first_vf = res.variance_factor
         if not snooping or len(removed) >= max_removals:
             break
         w = np.where(obs.use, np.abs(res.w), 0.0)
@@ -566,6 +570,7 @@ def adjust_bundle(obs: TrackerObservations, bars: Bars, T0_world_tracker, X0_wor
     res.datum = datum
     res.removed = removed
     res.obs = obs
+    res.variance_factor_before_snooping = first_vf
     return res
 
 
