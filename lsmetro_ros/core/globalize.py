@@ -733,7 +733,7 @@ class GlobalizerConfig:
     max_pose_gap_ns: int = 3_000_000_000
     exposure_ns: int = 0
     max_motion_m: float = 200e-6
-    max_motion_rad: float = 2e-3
+    max_motion_rad: float = 5e-3
     max_chi2: float = 22.46      # chi-square, 6 dof, p = 0.999
     max_pending: int = 8
     pose_history_ns: int = 10_000_000_000
