@@ -9,7 +9,10 @@ RLSHS §4 step by step, then the project's own bundle (issue 4):
    remaining distance is within tolerance (then every remaining point qualifies as the paper
    asks).  Every rejected point is reported with the distances that condemned it;
 2. initial orientation of the stations by Umeyama (Procrustes) on common points, station by
-   station against the points oriented so far;
+   station against the points oriented so far (rigid: a tracker's scale is its ranging; the
+   7-parameter fit's scale of each station against the fused GCPs is reported as a
+   diagnostic, ``station_scale_ppm``, since a scale far from 0 ppm points to a wrong
+   refraction or temperature setting);
 3. covariance-weighted fusion of each GCP (Chen eq. 12-14), stations refitted to the fused
    GCPs (weighted common-point transformation);
 4. adjustment by one of the methods:
@@ -41,7 +44,7 @@ import numpy as np
 
 from lsmetro_ros.core import network as nw
 from lsmetro_ros.core.fusion import fuse_points
-from lsmetro_ros.core.registration import rigid_transform
+from lsmetro_ros.core.registration import rigid_transform, umeyama
 from lsmetro_ros.core.se3 import invert, skew, transform_points
 from lsmetro_ros.errors import DegenerateError, FileFormatError, InputError
 
@@ -828,6 +831,11 @@ def build_field(meas: Measurements, calibrations: list[BarCalibration], *,
         say(f'bar check: rejected GCP {r["gcp"]} from {r["station"]}: {r["reason"]}')
     T0, X0, CX0 = initial_network(meas, keep)
     say('initial orientation (Umeyama) and fusion done')
+    scale_ppm = {}
+    for k in range(1, meas.S):
+        rows, g = _station_points(meas, keep, k)
+        s_k, _, _ = umeyama(meas.points_tracker[rows], X0[g], with_scale=True)
+        scale_ppm[meas.station_names[k]] = (s_k - 1.0) * 1e6
     bars_ind = nw.subset_bars(bars, nw.independent_bars(bars, X0)) if len(bars) else bars
     results: dict[str, MethodResult] = {}
     for name in methods:
@@ -846,6 +854,7 @@ def build_field(meas: Measurements, calibrations: list[BarCalibration], *,
         rejected = rejected + results['lsmetro'].bundle.removed
     report = _report(meas, keep, bars_ind, results, rejected, method, datum, truth, bar_mode)
     report['warnings'] = warnings
+    report['station_scale_ppm'] = scale_ppm
     report['bar_distances'] = int(len(bars))
     report['bar_distances_independent'] = int(len(bars_ind))
     return FieldBuild(meas, method, datum, results, keep, rejected, report)
