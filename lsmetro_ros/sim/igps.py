@@ -99,7 +99,8 @@ class Igps:
         w = seen.astype(float)
         Pm = np.eye(3) - u[..., :, None] * u[..., None, :]                # (n, m, 3, 3)
         A = np.einsum('nm,nmij->nij', w, Pm)
-        b = np.einsum('nm,nmij,mj->ni', w, Pm, o)
+        b = np.einsum('nmij,mj->nmi', Pm, o)
+        b = np.einsum('nm,nmi->ni', w, b)
         A[~ok] = np.eye(3)
         x = np.linalg.solve(A, b[..., None])[..., 0]
         # Gauss-Newton on weighted angle residuals
@@ -108,18 +109,21 @@ class Igps:
             J, res = self._jac(x)
             ra = np.angle(np.exp(1j * (az_m - res[0])))
             re = el_m - res[1]
-            H = np.einsum('nm,nmi,nmj->nij', W_az, J[0], J[0]) + \
-                np.einsum('nm,nmi,nmj->nij', W_el, J[1], J[1])
-            g = np.einsum('nm,nmi,nm->ni', W_az, J[0], ra) + \
-                np.einsum('nm,nmi,nm->ni', W_el, J[1], re)
+            H = self._normal(W_az, J[0]) + self._normal(W_el, J[1])
+            g = np.einsum('nmi,nm->ni', J[0], W_az * ra) + \
+                np.einsum('nmi,nm->ni', J[1], W_el * re)
             H[~ok] = np.eye(3)
             x = x + np.linalg.solve(H, g[..., None])[..., 0]
         J, _ = self._jac(x)
-        H = np.einsum('nm,nmi,nmj->nij', W_az, J[0], J[0]) + \
-            np.einsum('nm,nmi,nmj->nij', W_el, J[1], J[1])
+        H = self._normal(W_az, J[0]) + self._normal(W_el, J[1])
         H[~ok] = np.eye(3)
         cov = np.linalg.inv(H)
         return x, 0.5 * (cov + np.transpose(cov, (0, 2, 1))), ok
+
+    @staticmethod
+    def _normal(W, J):
+        """(n, 3, 3) sum over transmitters of W J^T J for (n, m) weights, (n, m, 3) rows."""
+        return np.transpose(J, (0, 2, 1)) @ (W[..., None] * J)
 
     def _jac(self, x):
         """d(az, el)/dx (2, n, m, 3) in the igps frame and the predicted (az, el)."""

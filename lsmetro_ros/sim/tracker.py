@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lsmetro_ros.core.registration import umeyama
-from lsmetro_ros.core.se3 import make_transform, skew
+from lsmetro_ros.core.se3 import make_transform
 from lsmetro_ros.sim.scenario import InstrumentSpec, _Reader, instrument_spec
 
 ARCSEC = np.pi / (180.0 * 3600.0)
@@ -195,15 +195,18 @@ def fit_pose(points_child, points_parent, cov_parent, cov_child=None):
     n = q.shape[0]
     J = np.zeros((n, 3, 6))
     J[:, :, :3] = np.eye(3)
-    for i in range(n):  # n = a handful of nests
-        J[i, :, 3:] = -skew(Rq[i])
+    x, y, z = Rq[:, 0], Rq[:, 1], Rq[:, 2]          # -[R q]x, row by row
+    J[:, 0, 4], J[:, 0, 5] = z, -y
+    J[:, 1, 3], J[:, 1, 5] = -z, x
+    J[:, 2, 3], J[:, 2, 4] = y, -x
     C = np.asarray(cov_parent, dtype=np.float64).reshape(n, 3, 3).copy()
     if cov_child is not None:
         Cc = np.asarray(cov_child, dtype=np.float64)
         Cc = Cc * np.eye(3) if Cc.ndim == 0 else Cc
         C = C + R @ Cc @ R.T
-    A = np.einsum('nij,nik->jk', J, J)
-    B = np.einsum('nij,nik,nkl->jl', J, C, J)
+    Jt = np.transpose(J, (0, 2, 1))
+    A = (Jt @ J).sum(0)
+    B = (Jt @ C @ J).sum(0)
     Ai = np.linalg.inv(A)
     cov = Ai @ B @ Ai
     return T, 0.5 * (cov + cov.T)
