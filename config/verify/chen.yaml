@@ -11,4 +11,4 @@ lengths:
   adm_const_um: 10.0          # eq. 17, FARO Xi ADM: 10 um + 1.1 um/m
   adm_per_m_um: 1.1
   grid_spacing_m: 1.5e-3
-  grid_spacing_m_quick: 3.0e-3
+  grid_spacing_m_quick: 1.5e-3

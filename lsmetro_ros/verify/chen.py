@@ -162,8 +162,12 @@ def combined(fits: dict, tracker: dict, *, method: str, ref_ids) -> tuple[dict, 
 
 
 def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 1.0,
-             say=None) -> dict[str, Any]:
-    """One repetition: lengths by the three ways, transformation errors, predicted sigmas."""
+             fits: dict | None = None, say=None) -> dict[str, Any]:
+    """One repetition: lengths by the three ways, transformation errors, predicted sigmas.
+
+    fits : the ball fits of a previous run of the same seed (``out['fits']``): the scans do
+    not depend on the tracker noise, so a noise what-if can reuse them.
+    """
     from lsmetro_ros.sim.cell import Cell
 
     say = say or (lambda m: None)
@@ -172,8 +176,9 @@ def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 
     cell = Cell('chen-lengths', seed=seed, grid_spacing_m=grid, tracker_noise_scale=noise_scale)
     events = cell.events()
     radius = float(c.get('ball_diameter_mm', 38.1)) * 5e-4
-    fits = _fits_per_scan(cell, events, radius=radius,
-                          sigma=float(c.get('scanner_sigma_mm', 0.025)) * 1e-3)
+    if fits is None:
+        fits = _fits_per_scan(cell, events, radius=radius,
+                              sigma=float(c.get('scanner_sigma_mm', 0.025)) * 1e-3)
     say(f'seed {seed}: {sum(len(v) for v in fits.values())} ball views in {len(fits)} stations')
     tracker = _tracker_points(events)
     refs = {i for i, r in cell.targets.items() if r['artifact'] == 'references'}
@@ -196,6 +201,7 @@ def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 
             sig[n] = vf.distance_sigma(cl[a], cl[b], C)[1]
     out['sigma_lsmetro'] = sig
     out['true'] = _lengths(true)
+    out['fits'] = fits
     return out
 
 
@@ -269,7 +275,8 @@ def reproduce(out_dir, *, seeds: int = 5, quick: bool = False, config: str = 'ch
                  sections=[('Procedure', __doc__.split('\n\n', 1)[1])], figures=figures,
                  method='lsmetro reproduce chen',
                  extra={'paper': PAPER, 'seeds': list(range(first_seed, first_seed + seeds)),
-                        'runs': cm._plain(runs)})
+                        'runs': cm._plain([{k: v for k, v in r.items() if k != 'fits'}
+                                           for r in runs])})
     return rows, runs
 
 

@@ -171,7 +171,7 @@ def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 
     say = say or (lambda m: None)
     c = cfg.get('igps', {})
     grid = c.get('grid_spacing_m_quick' if quick else 'grid_spacing_m')
-    scen = cm.reduced_scenario('igps-cal', viewpoints=4) if quick else 'igps-cal'
+    scen = cm.reduced_scenario('igps-cal', viewpoints=2) if quick else 'igps-cal'
     cell = Cell(scen, seed=seed, grid_spacing_m=grid, tracker_noise_scale=noise_scale)
     events = cell.events()
     al = alignment(events, epochs_per_point=int(c.get('epochs_per_point', 10)))
