@@ -131,14 +131,13 @@ def test_every_scan_is_bracketed_by_ics_poses_at_rest():
     assert 3.0 < np.mean(m) < 10.0          # chi-square(6) on average
 
 
-@pytest.mark.parametrize('name', ['rlshs-mnct', 'igps-cal'])
-def test_every_instrument_deterministic(name):
+@pytest.mark.parametrize('name,instruments', [
+    ('rlshs-mnct', ('tracker', 'scanner', 'agv_robot')), ('igps-cal', ('igps',))])
+def test_every_instrument_deterministic(name, instruments):
     opts = {'grid_spacing_m': 2e-3}
     a, b, c = Cell(name, seed=11, **opts), Cell(name, seed=11, **opts), Cell(name, seed=12,
                                                                               **opts)
-    for inst in a.instruments:
-        if inst == 'truth':
-            continue
+    for inst in instruments:
         va, vb, vc = (_values(x.events(inst)) for x in (a, b, c))
         np.testing.assert_array_equal(va, vb, err_msg=inst)
         assert va.shape != vc.shape or np.abs(va - vc).max() > 0, inst
