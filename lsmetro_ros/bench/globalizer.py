@@ -39,7 +39,7 @@ def add_arguments(parser) -> None:
     parser.add_argument('--points', type=int, default=1_000_000, help='points per cloud')
     parser.add_argument('--rate', type=float, default=5.0, help='clouds per second (Hz)')
     parser.add_argument('--clouds', type=int, default=25, help='clouds per DDS run')
-    parser.add_argument('--repeat', type=int, default=9, help='repeats of the core timings')
+    parser.add_argument('--repeat', type=int, default=15, help='repeats of the core timings')
     parser.add_argument('--uncertainty', default='none', choices=['none', 'sigma', 'covariance'])
     parser.add_argument('--transport', default='default',
                         help="default | builtin | shm | large_data | PATH.xml")
@@ -82,14 +82,18 @@ def _T_world_scanner():
     return make_transform(Rotation.from_rotvec([0.3, -0.2, 1.1]).as_matrix(), [7.0, 2.5, 1.2])
 
 
-def _median_s(fn, repeat: int) -> float:
-    fn()
-    ts = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
+def _interleaved_medians(fns: dict, repeat: int) -> dict:
+    """Median seconds of each function, timed round-robin (a shared machine's load then
+    falls on all of them alike)."""
+    for fn in fns.values():
         fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
+    ts = {k: [] for k in fns}
+    for _ in range(repeat):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            ts[k].append(time.perf_counter() - t0)
+    return {k: float(np.median(v)) for k, v in ts.items()}
 
 
 def core_timings(n: int, *, repeat: int = 9, uncertainty: str = 'none') -> dict:
@@ -139,13 +143,24 @@ def core_timings(n: int, *, repeat: int = 9, uncertainty: str = 'none') -> dict:
     out = np.frombuffer(bytes(core()), dtype=np.uint8)[h.data_offset:h.data_offset + h.data_nbytes]
     o = np.ndarray((n, 3), dtype='<f8', buffer=out, strides=(h.point_step, 8))
     err = float(np.abs(o - baseline()).max())
-    t_core = _median_s(core, repeat)
-    t_base = _median_s(baseline, repeat)
-    t_copy = _median_s(memcpy, repeat)
+    med = _interleaved_medians({'core': core, 'base': baseline, 'copy': memcpy}, repeat)
+    t_core, t_base, t_copy = med['core'], med['base'], med['copy']
     return {'core_points_per_s': n / t_core, 'numpy_baseline_points_per_s': n / t_base,
             'memcpy_points_per_s': n / t_copy, 'core_vs_numpy': t_base / t_core,
             'core_vs_memcpy': t_copy / t_core, 'core_ms': t_core * 1e3,
             'core_max_abs_diff_m': err, 'output_bytes_per_point': h.point_step}
+
+
+def _core_in_subprocess(n: int, repeat: int, uncertainty: str) -> dict:
+    """:func:`core_timings` in a fresh process with one BLAS thread (as the node runs), for
+    the core and the numpy baseline alike."""
+    env = {**os.environ, 'OPENBLAS_NUM_THREADS': '1'}
+    r = subprocess.run([sys.executable, '-m', 'lsmetro_ros.bench.globalizer', '--role', 'core',
+                        '--points', str(n), '--repeat', str(repeat), '--uncertainty',
+                        uncertainty], env=env, capture_output=True, text=True, check=False)
+    if r.returncode != 0:
+        raise RuntimeError(f'core timings failed: {r.stderr[-2000:]}')
+    return json.loads(r.stdout.strip().splitlines()[-1])
 
 
 # --- DDS runs -------------------------------------------------------------------------------
@@ -267,7 +282,7 @@ def run(args) -> dict:
     n = int(args.points)
     out = {'points': n}
     print(f'bench globalizer: core timings, {n} points', file=sys.stderr)
-    core = core_timings(n, repeat=args.repeat, uncertainty=args.uncertainty)
+    core = _core_in_subprocess(n, args.repeat, args.uncertainty)
     out.update({k: core[k] for k in ('core_points_per_s', 'numpy_baseline_points_per_s',
                                      'memcpy_points_per_s')})
     if args.skip_dds:
@@ -294,6 +309,7 @@ def run(args) -> dict:
         })
     out.update({'core_vs_numpy': core['core_vs_numpy'], 'core_vs_memcpy': core['core_vs_memcpy'],
                 'core_ms': core['core_ms'], 'core_max_abs_diff_m': core['core_max_abs_diff_m'],
+                'blas_threads': 1, 'load_average_1min': os.getloadavg()[0],
                 'rate_hz': args.rate, 'clouds': args.clouds, 'transport': args.transport,
                 'uncertainty': args.uncertainty})
     return out
@@ -393,12 +409,17 @@ if __name__ == '__main__':
     import argparse
 
     ap = argparse.ArgumentParser()
-    ap.add_argument('--role', choices=['pub', 'sub'], required=True)
+    ap.add_argument('--role', choices=['pub', 'sub', 'core'], required=True)
     ap.add_argument('--points', type=int, required=True)
-    ap.add_argument('--rate', type=float, required=True)
-    ap.add_argument('--clouds', type=int, required=True)
-    ap.add_argument('--topic', required=True)
+    ap.add_argument('--rate', type=float, default=5.0)
+    ap.add_argument('--clouds', type=int, default=1)
+    ap.add_argument('--topic', default='/global/points')
+    ap.add_argument('--repeat', type=int, default=15)
+    ap.add_argument('--uncertainty', default='none')
     ap.add_argument('--timeout', type=float, default=120.0)
     ap.add_argument('--result')
     ns = ap.parse_args()
+    if ns.role == 'core':
+        print(json.dumps(core_timings(ns.points, repeat=ns.repeat, uncertainty=ns.uncertainty)))
+        sys.exit(0)
     sys.exit(_pub_main(ns) if ns.role == 'pub' else _sub_main(ns))

@@ -16,6 +16,10 @@ Example::
 from __future__ import annotations
 
 import os
+
+# The transform's matrix products are small (3x4 by 4 x 16k): BLAS threads only spin against
+# the DDS processes on a small machine. Before numpy loads; a user setting wins.
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 import time
 from pathlib import Path
 
