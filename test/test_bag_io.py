@@ -85,6 +85,17 @@ def test_pose_with_covariance_round_trip():
         M.pose_to_msg(np.eye(4), np.eye(5), frame_id='a', stamp_ns=0)
 
 
+def test_fast_quaternion_matches_se3():
+    from lsmetro_ros.core.se3 import exp_so3, q_xyzw_from_R
+
+    rng = np.random.default_rng(7)
+    rots = [exp_so3(rng.normal(size=3) * s) for s in (1e-9, 0.1, 1.0, 3.0) for _ in range(50)]
+    rots += [np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0]),
+             np.eye(3)]
+    for R in rots:
+        np.testing.assert_allclose(M.fast_q_xyzw_from_R(R), q_xyzw_from_R(R), atol=1e-12)
+
+
 def test_payload_forms_round_trip():
     T = boxplus(np.eye(4), [1, 2, 3, 0.1, 0.2, 0.3])
     cases = [

@@ -27,11 +27,12 @@ Time is integer nanoseconds throughout (``stamp_ns``).
 from __future__ import annotations
 
 import json
+import math
 from typing import Any
 
 import numpy as np
 
-from lsmetro_ros.core.se3 import R_from_q_xyzw, make_transform, q_xyzw_from_R
+from lsmetro_ros.core.se3 import R_from_q_xyzw, make_transform
 from lsmetro_ros.errors import InputError
 from lsmetro_ros.io.pointcloud2 import cloud_array, fields_from_dtype
 
@@ -156,11 +157,37 @@ def _check_cov6(cov, name: str) -> np.ndarray:
     return cov
 
 
+def fast_q_xyzw_from_R(R) -> tuple[float, float, float, float]:
+    """``q_xyzw`` (w >= 0) of a 3x3 rotation, Shepperd's method in scalar math.
+
+    Same result as :func:`lsmetro_ros.core.se3.q_xyzw_from_R` (a test checks it) at a
+    fraction of the cost for one matrix (scipy's per-call overhead dominated publishing).
+    """
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = np.asarray(R, dtype=np.float64).tolist()
+    tr = m00 + m11 + m22
+    if tr > 0.0:
+        s = math.sqrt(tr + 1.0) * 2.0
+        w, x, y, z = 0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s
+    elif m00 > m11 and m00 > m22:
+        s = math.sqrt(1.0 + m00 - m11 - m22) * 2.0
+        w, x, y, z = (m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s
+    elif m11 > m22:
+        s = math.sqrt(1.0 + m11 - m00 - m22) * 2.0
+        w, x, y, z = (m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s
+    else:
+        s = math.sqrt(1.0 + m22 - m00 - m11) * 2.0
+        w, x, y, z = (m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if w < 0.0:
+        n = -n
+    return x / n, y / n, z / n, w / n
+
+
 def _fill_pose(pose_msg, T) -> None:
     T = np.asarray(T, dtype=np.float64)
     if T.shape != (4, 4):
         raise InputError('T', 'a 4x4 transform', f'shape {T.shape}')
-    q = q_xyzw_from_R(T[:3, :3])
+    q = fast_q_xyzw_from_R(T[:3, :3])
     pose_msg.position.x, pose_msg.position.y, pose_msg.position.z = (float(v) for v in T[:3, 3])
     (pose_msg.orientation.x, pose_msg.orientation.y, pose_msg.orientation.z,
      pose_msg.orientation.w) = (float(v) for v in q)
