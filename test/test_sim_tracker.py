@@ -114,3 +114,17 @@ def test_wrong_spec_file_refused(tmp_path, mutate, match):
 def test_missing_instrument_file():
     with pytest.raises(FileFormatError, match='no such file'):
         load_instrument('no-such-tracker', 'laser_tracker')
+
+
+def test_fit_pose_batch_equals_single_fits():
+    from lsmetro_ros.sim.tracker import fit_pose_batch
+    rng = np.random.default_rng(4)
+    q = rng.normal(size=(4, 3)) * 0.1
+    P = rng.normal(size=(20, 4, 3))
+    A = rng.normal(size=(20, 4, 3, 3)) * 1e-5
+    C = A @ np.swapaxes(A, -1, -2) + np.eye(3) * 1e-12
+    Tb, Cb = fit_pose_batch(q, P, C)
+    for i in range(20):
+        T, Cv = fit_pose(q, P[i], C[i])
+        np.testing.assert_allclose(Tb[i], T, atol=1e-12)
+        np.testing.assert_allclose(Cb[i], Cv, rtol=1e-9, atol=1e-24)

@@ -25,7 +25,7 @@ from lsmetro_ros.core.se3 import invert, transform_points
 from lsmetro_ros.sim import scene as sc
 from lsmetro_ros.sim.robot import s_to_ns
 from lsmetro_ros.sim.scenario import InstrumentSpec, _Reader, instrument_spec
-from lsmetro_ros.sim.tracker import ARCSEC, fit_pose
+from lsmetro_ros.sim.tracker import ARCSEC, fit_pose, fit_pose_batch
 
 RECEIVER_FIELDS = ([(n, 'f8') for n in ('x', 'y', 'z', 'cov_xx', 'cov_xy', 'cov_xz',
                                         'cov_yy', 'cov_yz', 'cov_zz')]
@@ -168,6 +168,14 @@ class Igps:
             blocks.append(np.vstack(pts))
         X, C, OK = self.measure(np.vstack(blocks), rng, occluders=cell.occluders,
                                 T_world_igps=T_world_igps)
+        OKr = OK.reshape(len(times), per)
+        full = np.flatnonzero(OKr[:, n_mon:].all(1)) if n_rig else np.zeros(0, int)
+        batch = {}
+        if len(full):  # every rig receiver seen: one vectorised fit for all those epochs
+            Xr = X.reshape(len(times), per, 3)[full, n_mon:]
+            Cr = C.reshape(len(times), per, 3, 3)[full, n_mon:]
+            Tb, Cb = fit_pose_batch(q_ics, Xr, Cr)
+            batch = {int(k): (Tb[i], Cb[i]) for i, k in enumerate(full)}
         for k, t in enumerate(times):
             x, c, ok = (a[k * per:(k + 1) * per] for a in (X, C, OK))
             if not ok.any():
@@ -182,7 +190,8 @@ class Igps:
             rig_ok = ok[n_mon:]
             if rig_ok.sum() >= 3:
                 j = np.flatnonzero(rig_ok)
-                T, cov = fit_pose(q_ics[j], x[n_mon + j], c[n_mon + j])
+                T, cov = batch[k] if k in batch else fit_pose(q_ics[j], x[n_mon + j],
+                                                              c[n_mon + j])
                 out.append((t, '/igps/sensor_pose', {'T': T, 'covariance': cov,
                                                      'frame_id': 'igps',
                                                      'child_frame_id': 'ics'}))

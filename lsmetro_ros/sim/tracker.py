@@ -210,3 +210,37 @@ def fit_pose(points_child, points_parent, cov_parent, cov_child=None):
     Ai = np.linalg.inv(A)
     cov = Ai @ B @ Ai
     return T, 0.5 * (cov + cov.T)
+
+
+def fit_pose_batch(points_child, points_parent, cov_parent):
+    """:func:`fit_pose` of B epochs of the same N points at once (vectorised).
+
+    ``points_child`` (N, 3); ``points_parent`` (B, N, 3); ``cov_parent`` (B, N, 3, 3).
+    Returns ``T`` (B, 4, 4) and ``cov`` (B, 6, 6).
+    """
+    q = np.asarray(points_child, dtype=np.float64).reshape(-1, 3)
+    P = np.asarray(points_parent, dtype=np.float64)
+    B, n = P.shape[0], q.shape[0]
+    mq, mp = q.mean(0), P.mean(1)                                  # (3,), (B, 3)
+    Cross = np.einsum('bni,nj->bij', P - mp[:, None], q - mq)      # (B, 3, 3) a-b
+    U, _, Vt = np.linalg.svd(Cross)
+    d = np.sign(np.linalg.det(U) * np.linalg.det(Vt))
+    D = np.broadcast_to(np.eye(3), (B, 3, 3)).copy()
+    D[:, 2, 2] = d
+    R = U @ D @ Vt
+    t = mp - np.einsum('bij,j->bi', R, mq)
+    T = np.broadcast_to(np.eye(4), (B, 4, 4)).copy()
+    T[:, :3, :3], T[:, :3, 3] = R, t
+    Rq = np.einsum('bij,nj->bni', R, q)                            # (B, N, 3)
+    J = np.zeros((B, n, 3, 6))
+    J[..., :3] = np.eye(3)
+    x, y, z = Rq[..., 0], Rq[..., 1], Rq[..., 2]
+    J[..., 0, 4], J[..., 0, 5] = z, -y
+    J[..., 1, 3], J[..., 1, 5] = -z, x
+    J[..., 2, 3], J[..., 2, 4] = y, -x
+    Jt = np.swapaxes(J, -1, -2)
+    A = (Jt @ J).sum(1)
+    Bm = (Jt @ np.asarray(cov_parent, dtype=np.float64) @ J).sum(1)
+    Ai = np.linalg.inv(A)
+    cov = Ai @ Bm @ Ai
+    return T, 0.5 * (cov + np.swapaxes(cov, -1, -2))
