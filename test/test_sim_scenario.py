@@ -139,3 +139,17 @@ def test_extends_merges_and_null_deletes():
     np.testing.assert_allclose(mnct.rig['T_ics_scanner'], field.rig['T_ics_scanner'])
     data = copy.deepcopy(mnct.raw)
     assert 'extends' not in data
+
+
+def test_bad_options_refused_naming_the_file(tmp_path):
+    from lsmetro_ros.sim.cell import Cell
+    data = _standalone('rlshs-field')
+    data['options'] = {'tracker_gross_errors': {'fraction': 0.1}}
+    p = tmp_path / 'bad.yaml'
+    p.write_text(yaml.safe_dump(data))
+    with pytest.raises(FileFormatError, match=r"bad.yaml: key 'options.tracker_gross_errors': "
+                       r"expected \{fraction, min_m, max_m\}"):
+        Cell(load_scenario(p), seed=0)
+    data['options'] = {'tracker_gross_errors': {'fraction': 0.1, 'min_m': 1e-3, 'max_m': 2e-3}}
+    p.write_text(yaml.safe_dump(data))
+    assert len(Cell(load_scenario(p), seed=0).truth()['gross_errors']) > 5

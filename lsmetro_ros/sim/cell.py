@@ -34,7 +34,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from lsmetro_ros.core.se3 import invert, transform_points
-from lsmetro_ros.errors import InputError
+from lsmetro_ros.errors import FileFormatError, InputError
 from lsmetro_ros.io.extrinsics import Calibration, Field, Station
 from lsmetro_ros.sim import scene as sc
 from lsmetro_ros.sim.robot import AgvRobot, Motion, build_motion, carrier_events, s_to_ns
@@ -160,18 +160,21 @@ class Cell:
                     t += s_to_ns(self.tracker.ics_point_time_s)
                     self._survey_jobs.append((t, item['station'], tid,
                                               self.targets[tid]['xyz'] + r * u))
-        gross = tracker_gross_errors if tracker_gross_errors is not None else \
-            sc_.options.get('tracker_gross_errors')
+        from_file = tracker_gross_errors is None
+        gross = sc_.options.get('tracker_gross_errors') if from_file else tracker_gross_errors
         self._gross = np.zeros(len(self._survey_jobs))
         if gross:
+            def bad(expected):
+                if from_file:
+                    return FileFormatError(sc_.path, f'expected {expected}, got {gross!r}',
+                                           'options.tracker_gross_errors')
+                return InputError('tracker_gross_errors', expected, gross)
             try:
                 frac, lo, hi = (float(gross[k]) for k in ('fraction', 'min_m', 'max_m'))
             except (KeyError, TypeError, ValueError):
-                raise InputError('tracker_gross_errors', "{'fraction', 'min_m', 'max_m'}",
-                                 gross) from None
+                raise bad("{fraction, min_m, max_m}") from None
             if not (0 <= frac <= 1 and 0 <= lo <= hi):
-                raise InputError('tracker_gross_errors', '0 <= fraction <= 1, 0 <= min <= max',
-                                 gross)
+                raise bad('0 <= fraction <= 1 and 0 <= min_m <= max_m')
             g = self._rng('gross')
             hit = g.random(len(self._survey_jobs)) < frac
             size = g.uniform(lo, hi, len(self._survey_jobs)) * g.choice([-1.0, 1.0],
