@@ -5,7 +5,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 
 import pytest
 
@@ -120,23 +119,52 @@ def test_launch_bad_graph_and_run_unknown_node(tmp_path, capsys):
     assert 'error: NODE: expected one of:' in err and 'recorder' in err
 
 
-def test_run_node_with_ros_args(tmp_path):
-    """``lsmetro run recorder --ros-args -p output:=...`` records and closes on SIGINT."""
-    bag = tmp_path / 'bag'
-    p = subprocess.Popen([sys.executable, '-m', 'lsmetro_ros', 'run', 'recorder', '--ros-args',
-                          '-p', f'output:={bag}', '-p', 'use_sim_time:=false'],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+PUBLISHER = textwrap.dedent('''
+    import sys, time
+    import rclpy
+    from std_msgs.msg import String
+    from lsmetro_ros.nodes import _common as C
+    n = int(sys.argv[1])
+    rclpy.init()
+    node = rclpy.create_node('test_publisher')
+    pub = node.create_publisher(String, '/test/data', C.qos_measurements())
     deadline = time.monotonic() + 60
-    while not (bag / f'{bag.name}.mcap').exists() and time.monotonic() < deadline:
-        time.sleep(0.2)
-    time.sleep(1.0)
-    p.send_signal(signal.SIGINT)
-    out, err = p.communicate(timeout=60)
-    assert p.returncode == 0, err[-2000:]
-    assert 'recorder: wrote' in out
-    from lsmetro_ros.io.bag import bag_info
+    while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    for k in range(n):
+        pub.publish(String(data=f'message {k}'))
+    print('published', n, flush=True)
+    time.sleep(20)   # keep the writer alive for reliable delivery; the test kills us
+''')
 
-    assert bag_info(bag)['storage'] == 'mcap'     # closed cleanly: summary + metadata
+
+def test_run_recorder_loses_nothing_on_sigint(tmp_path):
+    """``lsmetro run recorder --ros-args ...`` gets SIGINT right after a burst: every message
+    of the burst is in the closed bag."""
+    bag = tmp_path / 'bag'
+    rec = subprocess.Popen([sys.executable, '-m', 'lsmetro_ros', 'run', 'recorder',
+                            '--ros-args', '-p', f'output:={bag}', '-p', 'use_sim_time:=false',
+                            '-p', "topics:=['/test/data']"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+    pub = subprocess.Popen([sys.executable, '-c', PUBLISHER, '500'], stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True, env=_env())
+    try:
+        line = pub.stdout.readline()
+        assert line.startswith('published 500'), pub.stderr.read()[-2000:]
+        rec.send_signal(signal.SIGINT)
+        out, err = rec.communicate(timeout=60)
+    finally:
+        for p in (rec, pub):
+            if p.poll() is None:
+                p.kill()
+                p.communicate()
+    assert rec.returncode == 0, err[-2000:]
+    assert 'recorder: wrote 500 messages' in out, out + err[-2000:]
+    from lsmetro_ros.io.bag import bag_info, read_messages
+
+    assert bag_info(bag)['topics']['/test/data']['count'] == 500
+    texts = [m.data for _, _, m in read_messages(bag)]
+    assert texts == [f'message {k}' for k in range(500)]
 
 
 def test_cell_graph_and_launch_file_describe_the_same_nodes():

@@ -1,8 +1,9 @@
 """``recorder``: records topics to a rosbag2 directory with MCAP storage (real CDR bytes).
 
 Subscribes raw (the serialised CDR of each message is written as received) to every topic
-it discovers, or to the listed ones, and closes the bag cleanly on shutdown (Ctrl-C,
-SIGTERM), so that what was received is kept.  The subscription's durability follows the
+it discovers, or to the listed ones.  On Ctrl-C or SIGTERM it first takes what DDS still
+holds for it, then closes the bag (MCAP summary, metadata.yaml), so nothing received is
+lost.  The subscription's durability follows the
 publishers' (transient-local publishers give a late recorder their backlog).
 
 Parameters (config/params/recorder.yaml):
@@ -115,6 +116,21 @@ class RecorderNode(Node):
         self.diag.set(C.Diagnostics.OK, f'{sum(self.writer.counts.values())} messages')
         self.diag.publish()
 
+    def drain(self, *, quiet_s: float = 0.3, max_s: float = 3.0) -> int:
+        """Take what is still queued (until nothing arrives for ``quiet_s``); returns how
+        many messages that was."""
+        import time
+
+        before = sum(self.writer.counts.values())
+        t0 = last = time.monotonic()
+        n = before
+        while time.monotonic() - last < quiet_s and time.monotonic() - t0 < max_s:
+            rclpy.spin_once(self, timeout_sec=0.05)
+            m = sum(self.writer.counts.values())
+            if m != n:
+                n, last = m, time.monotonic()
+        return n - before
+
     def close(self) -> None:
         """Close the bag (summary + metadata.yaml); idempotent."""
         self.writer.close()
@@ -134,12 +150,33 @@ def _starts_with_stamp(ts, msgtype: str) -> bool:
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
+    """Spin until SIGINT/SIGTERM, then drain what DDS still holds for us and close the bag.
+
+    rclpy's own signal handlers are off here: on a signal the context would be shut down at
+    once and the messages still queued for the recorder would be lost.
+    """
+    import signal
+
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = []
+
+    def on_signal(signum, frame):
+        stop.append(signum)
+
+    old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     try:
         node = RecorderNode()
-        C.spin_until_shutdown(node)
+        while not stop and node.context.ok():
+            rclpy.spin_once(node, timeout_sec=0.1)
+        drained = node.drain()
+        if drained:
+            node.get_logger().info(f'drained {drained} queued messages after the signal')
     finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
         if node is not None:
             node.close()
             n = sum(node.counts.values())
