@@ -28,7 +28,7 @@ def test_chen_lengths_and_budget_computed():
 def test_igps_alignment_rows_computed_and_seed_dependent():
     cfg = cm.load_config('igps')
     a = igps.run_seed(1, cfg, quick=True)
-    b = igps.run_seed(2, cfg, quick=True)
+    b = igps.run_seed(2, cfg, quick=True, exp23=False)
     ra = {r.metric: r for r in igps.rows_from_runs([a])}
     rb = {r.metric: r for r in igps.rows_from_runs([b])}
     m = 'Table 1 alignment error 3D, mean'
@@ -36,3 +36,5 @@ def test_igps_alignment_rows_computed_and_seed_dependent():
     assert ra['Table 2 (Experiment I) M-A error avg'].note.startswith('not available:')
     z = a['alignment']['lsmetro']['e3d'] / a['alignment']['lsmetro']['sigma3d']
     assert 0.5 < np.mean(z) < 3.0          # chi(3) has mean 1.6
+    t4 = ra['Table 4 (Experiment II) chain floor (true T_ics_scanner) error avg']
+    assert 0 < t4.lsmetro < 0.2 and a['exp23_lsmetro']['exp2'].size == 16

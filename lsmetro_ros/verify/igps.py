@@ -15,10 +15,13 @@ Experiment I on ``igps-cal`` (per seed):
   with the *true* ``T_ics_scanner`` (the floor set by the iGPS and the scans) and the M-A /
   M-B rows say "not available".
 
-Experiments II-III (Tables 3-6: the board / a sphere at 5-6 m and 12-14 m from the tracker,
-16 distances) need those calibrations and board positions beyond ``igps-cal``; their rows say
-so.  Table 7 compares the paper's own numbers with other methods; our rows for it are the
-Experiment I-III numbers above.
+Experiments II-III (Tables 3-6) run on ``config/verify/scenarios/igps-exp2.yaml``: the
+board at 5.5 m and 12.6 m from the tracker on one line, every sphere probed by the SMR (the
+LT reference), the board scanned twice at each position (Experiment II: the 16 distances
+A-A' ... D-D', unit minus LT) and sphere A from 4 postures at each (Experiment III: 16
+posture combinations).  The M-A / M-B rows need those calibrations; until then the chain
+floor with the true ``T_ics_scanner`` is reported.  Table 7 compares the paper's own
+numbers with other methods; our rows for it are the Experiment I-III numbers above.
 """
 from __future__ import annotations
 
@@ -37,6 +40,7 @@ TABLE2 = {'M-A': (0.0798, 0.0708, 0.0065), 'M-B': (0.1300, 0.1140, 0.0093)}   # 
 TABLE4 = {'M-A': (0.1455, 0.1189, 0.0184), 'M-B': (0.2071, 0.1826, 0.0196)}
 TABLE6 = {'M-A': (0.1476, 0.1216, 0.0167), 'M-B': (0.1959, 0.1657, 0.0212)}
 KIND_MONUMENT, KIND_SPHERE = 4, 3
+EXP2_SCENARIO = str(cm.CONFIG_DIR / 'scenarios' / 'igps-exp2.yaml')
 
 
 def _rows_by(events, topic):
@@ -164,8 +168,107 @@ def sphere_errors(cell, events, *, T_tracker_igps, T_ics_scanner, sphere_id: int
     return np.array(errs)
 
 
+def _sensor_pose_at(events, poses, t, pose_mode, max_gap_ns, rest):
+    pt = np.array([tq for tq, _ in poses])
+    k = int(np.argmin(np.abs(pt - t))) if len(pt) else -1
+    if k < 0 or abs(pt[k] - t) > max_gap_ns:
+        return None
+    T = np.asarray(poses[k][1]['T'])
+    if pose_mode == 'dwell':
+        from lsmetro_ros.verify import centres as ce
+        iv = [(a, b) for a, b in rest if a <= t < b]
+        if iv:
+            a, b = iv[0]
+            sel = [q for tq, q in poses if a <= tq < b]
+            if len(sel) > 1:
+                T, _ = ce.fuse_poses([np.asarray(q['T']) for q in sel],
+                                     [np.asarray(q['covariance']) for q in sel])
+    return T
+
+
+def unit_centres(events, *, T_tracker_igps, T_ics_scanner, radius: float,
+                 pose_mode: str = 'nearest', sigma: float | None = 1.0e-5,
+                 max_gap_ns: int = 200_000_000) -> list[tuple[str, np.ndarray]]:
+    """Sphere centres measured by the integrated unit, in the tracker frame:
+    ``[(viewpoint, centre (3,) m), ...]`` for every sphere of every scan."""
+    from lsmetro_ros.core.sphere_fit import fit_spheres
+    from lsmetro_ros.verify import centres as ce
+
+    evs = [(e.t_ns, e.topic, e.payload) for e in events]
+    rest = ce._rest_intervals(evs)
+    poses = [(t, p) for t, topic, p in evs if topic == '/igps/sensor_pose']
+    info = {p['scan_id']: p for t, topic, p in evs if topic == '/scanner/info'}
+    out = []
+    for t, topic, p in evs:
+        if topic != '/scanner/points':
+            continue
+        T_ig = _sensor_pose_at(events, poses, t, pose_mode, max_gap_ns, rest)
+        if T_ig is None:
+            continue
+        c = p['cloud']
+        xyz = np.stack([c['x'], c['y'], c['z']], axis=1).astype(np.float64)
+        try:
+            fits = fit_spheres(xyz, nominal_radius=radius, known_radius=True, sigma=sigma)
+        except DegenerateError:
+            continue
+        T = T_tracker_igps @ T_ig @ T_ics_scanner
+        vp = str(info.get(p.get('scan_id'), {}).get('viewpoint', ''))
+        out.extend((vp, transform_points(T, f.centre[None])[0]) for f in fits)
+    return out
+
+
+def probed_centres(cell, events) -> dict[int, np.ndarray]:
+    """The tracker's SMR-probed sphere centres (iGPS eq. 4), tracker frame (m)."""
+    from lsmetro_ros.core.sphere_fit import fit_probed_sphere
+
+    probes = _tracker_targets(events, KIND_SPHERE)
+    radii = {}
+    for a in cell.certificates()['artifacts'].values():
+        radii.update({int(k): float(v) for k, v in a.get('radii', {}).items()})
+    smr = [it.get('smr_radius') for it in cell.scenario.plan['survey'] if it.get('probe')]
+    smr_r = float(smr[0]) if smr else 0.00635
+    return {i: fit_probed_sphere(np.array([x for x, _ in pts]), sphere_radius=radii[i],
+                                 probe_radius=smr_r).centre
+            for i, pts in probes.items() if len(pts) >= 4 and i in radii}
+
+
+def experiments_2_3(cell, events, *, T_tracker_igps, T_ics_scanner, pose_mode='nearest',
+                    gate_m: float = 0.01) -> dict[str, np.ndarray]:
+    """Experiment II (board: 16 distances A-A' ... D-D', unit - LT) and III (sphere A from
+    postures E-H at I and E'-H' at II: 16 distances, unit - LT); errors in m."""
+    lt = probed_centres(cell, events)
+    ids = sorted(lt)
+    first = [i for i in ids if i < 700]
+    second = [i for i in ids if i >= 700]
+    radius = 0.0127
+    uc = unit_centres(events, T_tracker_igps=T_tracker_igps, T_ics_scanner=T_ics_scanner,
+                      radius=radius, pose_mode=pose_mode)
+    board: dict[int, list] = {}
+    posture: dict[tuple[str, int], np.ndarray] = {}
+    L = np.array([lt[i] for i in ids])
+    for vp, c in uc:
+        d = np.linalg.norm(L - c, axis=1)
+        j = int(np.argmin(d))
+        if d[j] > gate_m:
+            continue
+        sid = ids[j]
+        name = vp.split('/')[-1]
+        if name.startswith('b'):
+            board.setdefault(sid, []).append(c)
+        else:
+            posture[(name, sid)] = c
+    e2 = [np.linalg.norm(np.mean(board[a], axis=0) - np.mean(board[b], axis=0))
+          - np.linalg.norm(lt[a] - lt[b]) for a in first for b in second
+          if a in board and b in board]
+    pa = sorted(k for k in posture if k[1] == min(first))
+    pb = sorted(k for k in posture if k[1] == min(second))
+    ref = np.linalg.norm(lt[min(first)] - lt[min(second)]) if first and second else 0.0
+    e3 = [np.linalg.norm(posture[a] - posture[b]) - ref for a in pa for b in pb]
+    return {'exp2': np.array(e2), 'exp3': np.array(e3)}
+
+
 def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 1.0,
-             say=None) -> dict[str, Any]:
+             exp23: bool = True, say=None) -> dict[str, Any]:
     from lsmetro_ros.sim.cell import Cell
 
     say = say or (lambda m: None)
@@ -183,6 +286,17 @@ def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 
             cell, events, T_tracker_igps=al[lab]['T_tracker_igps'], T_ics_scanner=T_true,
             pose_mode=mode)
     out['sphere_floor'] = out['sphere_floor_lsmetro']
+    if exp23:
+        say(f'seed {seed}: Experiments II-III (board at 5-6 m and 12-14 m)')
+        sc2 = cm.reduced_scenario(EXP2_SCENARIO, viewpoints=3) if quick else EXP2_SCENARIO
+        c2 = Cell(sc2, seed=seed, grid_spacing_m=grid, tracker_noise_scale=noise_scale)
+        ev2 = c2.events()
+        al2 = alignment(ev2, epochs_per_point=int(c.get('epochs_per_point', 10)))
+        T_true2 = c2.true_calibration().T_ics_scanner
+        for mode, lab in (('nearest', 'paper'), ('dwell', 'lsmetro')):
+            out[f'exp23_{lab}'] = experiments_2_3(
+                c2, ev2, T_tracker_igps=al2[lab]['T_tracker_igps'], T_ics_scanner=T_true2,
+                pose_mode=mode)
     return out
 
 
@@ -203,10 +317,8 @@ def rows_from_runs(runs) -> list[cm.Row]:
     floor = np.concatenate([r['sphere_floor_lsmetro'] for r in runs])
     floor_p = np.concatenate([r['sphere_floor_paper'] for r in runs])
     for table, ref, what in (('Table 2 (Experiment I)', TABLE2, ''),
-                             ('Table 4 (Experiment II)', TABLE4, ' and board positions at '
-                              '5-6 m / 12-14 m (beyond igps-cal)'),
-                             ('Table 6 (Experiment III)', TABLE6, ' and sphere postures at '
-                              '5-6 m / 12-14 m (beyond igps-cal)')):
+                             ('Table 4 (Experiment II)', TABLE4, ''),
+                             ('Table 6 (Experiment III)', TABLE6, '')):
         for meth, (mx, avg, sd) in ref.items():
             for stat, pv in (('max', mx), ('avg', avg), ('std', sd)):
                 rows.append(cm.missing(
@@ -223,6 +335,21 @@ def rows_from_runs(runs) -> list[cm.Row]:
                                     'paper column: one iGPS epoch per scan, lsmetro: epochs '
                                     'of the resting robot fused',
                                detail={'n': st['n'], 'seeds': n}))
+    for key, table in (('exp2', 'Table 4 (Experiment II)'), ('exp3', 'Table 6 (Experiment III)')):
+        if not all(f'exp23_{lab}' in r for r in runs for lab in ('paper', 'lsmetro')):
+            continue
+        ep = np.concatenate([r['exp23_paper'][key] for r in runs])
+        el = np.concatenate([r['exp23_lsmetro'][key] for r in runs])
+        if not (ep.size and el.size):
+            continue
+        sp, sl = vf.error_statistics(ep), vf.error_statistics(el)
+        for stat in ('max', 'avg', 'std'):
+            rows.append(cm.Row(PAPER, f'{table} chain floor (true T_ics_scanner) error {stat}',
+                               None, sp[stat] * 1e3, sl[stat] * 1e3, None,
+                               note='not a paper method: true calibration; board at 5.5 m and '
+                                    '12.6 m (config/verify/scenarios/igps-exp2.yaml); paper '
+                                    'column: one iGPS epoch per scan, lsmetro: fused epochs',
+                               detail={'n': sl['n'], 'seeds': n}))
     for exp in ('I', 'II', 'III'):
         rows.append(cm.missing(PAPER, f'Table 7 comparison, M-A / M-B Experiment {exp}', None,
                                'the M-A / M-B rows of Tables 2, 4, 6 above'))
