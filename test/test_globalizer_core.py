@@ -241,3 +241,20 @@ def test_scanner_pose_world_composes_and_refuses_unknown_station():
     assert np.all(np.linalg.eigvalsh(cov) > 0)
     with pytest.raises(G.CloudRejected, match='pose_unknown_frame'):
         G.scanner_pose_world(ext, 'tracker_2', T_si, np.eye(6))
+
+
+def test_pose_cdr_parse_and_check_pose_rotation():
+    rng = np.random.default_rng(4)
+    for k in range(20):
+        T = make_transform(Rotation.random(random_state=k).as_matrix(), rng.normal(size=3))
+        cov = np.diag(rng.uniform(1e-12, 1e-8, 6))
+        raw = G.pose_with_covariance_cdr(stamp_ns=10**9 * k + 3, frame_id='tracker_2', T=T,
+                                         covariance=cov)
+        stamp, frame, p, q, c = G.parse_pose_cdr(raw)
+        assert (stamp, frame) == (10**9 * k + 3, 'tracker_2')
+        sample = G.check_pose(stamp, frame, p, q, c)
+        np.testing.assert_allclose(sample.T, T, atol=1e-12)
+        np.testing.assert_array_equal(sample.cov, cov)
+    for bad in (b'', b'\x00\x01\x00\x00' + b'\x01' * 20, raw[:40]):
+        with pytest.raises(G.CloudRejected, match='pose_malformed'):
+            G.parse_pose_cdr(bad)

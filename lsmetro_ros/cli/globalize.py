@@ -100,15 +100,10 @@ def globalize_bag(bag, out, *, calib, field, cloud_topic='/scanner/points', pose
                     print(f'globalize: {seen[0]}/{n_clouds} clouds, '
                           f'{core.counters["published"]} out', file=sys.stderr)
             elif topic == pose_topic:
-                if ts is None:
-                    from lsmetro_ros.io.bag import typestore
-
-                    ts = typestore()
-                msg = ts.deserialize_cdr(data, msgtype)
-                p, o = msg.pose.pose.position, msg.pose.pose.orientation
-                stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-                core.add_pose(stamp, msg.header.frame_id, [p.x, p.y, p.z], [o.x, o.y, o.z, o.w],
-                              msg.pose.covariance)
+                try:
+                    core.add_pose(*G.parse_pose_cdr(data))
+                except G.CloudRejected as e:
+                    core.drop(e.reason, e.detail)
             else:
                 if ts is None:
                     from lsmetro_ros.io.bag import typestore

@@ -38,11 +38,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lsmetro_ros.core.se3 import (
-    R_from_q_xyzw,
     boxminus,
     compose_covariance,
     interpolate_pose,
-    make_transform,
     skew,
 )
 from lsmetro_ros.errors import InputError, LsmetroError
@@ -51,7 +49,8 @@ __all__ = [
     'REASONS', 'CloudRejected', 'CloudHeader', 'parse_pointcloud2_cdr', 'build_pointcloud2_cdr',
     'pointcloud2_cdr_size', 'check_cloud', 'CloudTransformer', 'check_pose', 'PoseSample',
     'PoseBuffer', 'scanner_pose_world', 'point_cov_coefficients', 'Extrinsics',
-    'GlobalizerConfig', 'GlobalCloud', 'Globalizer', 'OutputBuffers',
+    'GlobalizerConfig', 'GlobalCloud', 'Globalizer', 'OutputBuffers', 'parse_pose_cdr',
+    'pose_with_covariance_cdr',
 ]
 
 #: Why a cloud or a pose was not used (the keys of the drop counters).
@@ -71,6 +70,7 @@ REASONS = {
     'unstable': 'the pose moved more than the stability threshold over the exposure',
     'queue_full': 'too many clouds waiting for their pose',
     # poses
+    'pose_malformed': 'the serialised message cannot be parsed as a pose',
     'pose_unknown_frame': 'the pose is in a frame the field file does not hold',
     'pose_nonfinite': 'NaN or infinity in the pose',
     'pose_non_unit_quaternion': 'the orientation is not a unit quaternion',
@@ -512,6 +512,16 @@ class PoseSample:
     cov: np.ndarray
 
 
+_COV_OK: dict[bytes, bool] = {}   # covariances already validated (streams repeat theirs)
+
+
+def _R_from_unit_q(x: float, y: float, z: float, w: float) -> np.ndarray:
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
 def check_pose(stamp_ns: int, frame: str, position, q_xyzw, covariance, *,
                q_tol: float = 1e-6, cov_tol: float = 1e-9) -> PoseSample:
     """Validate one pose message's numbers; raise :class:`CloudRejected` (``pose_*``).
@@ -519,24 +529,51 @@ def check_pose(stamp_ns: int, frame: str, position, q_xyzw, covariance, *,
     ``position`` (3,) m, ``q_xyzw`` (4,), ``covariance`` 36 or 6x6 (REP 103, m and rad).
     A quaternion whose norm differs from 1 by more than ``q_tol`` is refused; the
     covariance must be finite, symmetric and have no eigenvalue below ``-cov_tol`` times
-    its largest magnitude.
+    its largest magnitude (checked once per distinct covariance: a stream that repeats
+    its covariance costs one eigen-decomposition).
     """
     p = np.asarray(position, dtype=np.float64).reshape(3)
     q = np.asarray(q_xyzw, dtype=np.float64).reshape(4)
     cov = np.asarray(covariance, dtype=np.float64).reshape(6, 6)
-    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q)) and np.all(np.isfinite(cov))):
+    if not (np.isfinite(p).all() and np.isfinite(q).all()):
         raise CloudRejected('pose_nonfinite')
-    norm = float(np.linalg.norm(q))
+    norm = float(np.sqrt(q @ q))
     if abs(norm - 1.0) > q_tol:
         raise CloudRejected('pose_non_unit_quaternion', f'|q| = {norm:.9g}')
-    scale = max(float(np.abs(cov).max()), 1e-300)
-    if np.abs(cov - cov.T).max() > cov_tol * scale:
-        raise CloudRejected('pose_bad_covariance', 'not symmetric')
-    eig = np.linalg.eigvalsh(cov)
-    if eig.min() < -cov_tol * scale:
-        raise CloudRejected('pose_bad_covariance', f'eigenvalue {eig.min():.3g}')
-    T = make_transform(R_from_q_xyzw(q / norm), p)
+    key = cov.tobytes()
+    if key not in _COV_OK:
+        if not np.isfinite(cov).all():
+            raise CloudRejected('pose_nonfinite', 'covariance')
+        scale = max(float(np.abs(cov).max()), 1e-300)
+        if np.abs(cov - cov.T).max() > cov_tol * scale:
+            raise CloudRejected('pose_bad_covariance', 'not symmetric')
+        eig = np.linalg.eigvalsh(cov)
+        if eig.min() < -cov_tol * scale:
+            raise CloudRejected('pose_bad_covariance', f'eigenvalue {eig.min():.3g}')
+        if len(_COV_OK) > 1024:
+            _COV_OK.clear()
+        _COV_OK[key] = True
+    x, y, z, w = (q / norm).tolist()
+    T = np.eye(4)
+    T[:3, :3] = _R_from_unit_q(x, y, z, w)
+    T[:3, 3] = p
     return PoseSample(int(stamp_ns), str(frame), T, cov)
+
+
+def parse_pose_cdr(buf) -> tuple[int, str, np.ndarray, np.ndarray, np.ndarray]:
+    """``(stamp_ns, frame_id, position (3,), q_xyzw (4,), covariance (36,))`` of a serialised
+    ``geometry_msgs/PoseWithCovarianceStamped``; raises :class:`CloudRejected`
+    (``pose_malformed``) on bytes that are not one."""
+    try:
+        if len(buf) < 4 or buf[0] != 0 or buf[1] != 1:
+            raise CloudRejected('pose_malformed', 'not a little-endian CDR message')
+        sec, nsec = _STAMP.unpack_from(buf, 4)
+        frame, pos = _read_string(buf, 12)
+        pos += (-(pos - 4)) % 8
+        vals = np.frombuffer(buf, dtype='<f8', count=43, offset=pos)
+    except (struct.error, ValueError, CloudRejected) as e:
+        raise CloudRejected('pose_malformed', str(e)) from None
+    return sec * 1_000_000_000 + nsec, frame, vals[:3], vals[3:7], vals[7:]
 
 
 @dataclass

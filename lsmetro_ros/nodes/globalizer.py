@@ -158,7 +158,7 @@ class GlobalizerNode(Node):
         self.create_subscription(PointCloud2, p['cloud_topic'], self._on_cloud,
                                  C.qos_subscriber(depth), raw=True)
         self.create_subscription(PoseWithCovarianceStamped, p['pose_topic'], self._on_pose,
-                                 C.qos_subscriber(1000))
+                                 C.qos_subscriber(1000), raw=True)
         self.create_subscription(String, p['info_topic'], self._on_info, C.qos_subscriber(100))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(0.05, self._expire)
@@ -238,12 +238,13 @@ class GlobalizerNode(Node):
         except (ValueError, KeyError, TypeError):
             return
 
-    def _on_pose(self, msg) -> None:
-        from lsmetro_ros.io.messages import stamp_to_ns
-
-        p, o = msg.pose.pose.position, msg.pose.pose.orientation
-        self.core.add_pose(stamp_to_ns(msg.header.stamp), msg.header.frame_id, [p.x, p.y, p.z],
-                           [o.x, o.y, o.z, o.w], msg.pose.covariance)
+    def _on_pose(self, raw: bytes) -> None:
+        try:
+            stamp_ns, frame, position, q_xyzw, cov = G.parse_pose_cdr(raw)
+        except G.CloudRejected as e:
+            self.core.drop(e.reason, e.detail)
+            return
+        self.core.add_pose(stamp_ns, frame, position, q_xyzw, cov)
 
     def _on_cloud(self, raw: bytes) -> None:
         self.core.add_cloud(raw, t_arrival=time.monotonic())
