@@ -141,3 +141,52 @@ def test_every_instrument_deterministic(name, instruments):
         va, vb, vc = (_values(x.events(inst)) for x in (a, b, c))
         np.testing.assert_array_equal(va, vb, err_msg=inst)
         assert va.shape != vc.shape or np.abs(va - vc).max() > 0, inst
+
+
+MINIMAL = """
+format: lsmetro-scenario
+version: 1
+name: minimal
+volume: {min: [-1, -1, -1], max: [6, 6, 2]}
+instruments: {tracker: leica-at960-mr}
+stations:
+  tracker_1: {xyz: [0, 0, 0]}
+artifacts:
+  - name: nests
+    kind: gcp
+    pose: {xyz: [0, 0, 0]}
+    elements:
+      - {type: nest, id: 1, xyz: [5.0, 0.0, 0.0]}
+      - {type: nest, id: 2, xyz: [0.0, 5.0, 0.0]}
+  - name: wall                  # hides nest 2 from the tracker
+    pose: {xyz: [0.0, 2.5, 0.0], rpy_deg: [90, 0, 0]}
+    elements:
+      - {type: plane_patch, id: 10, xyz: [0, 0, 0], normal: [0, 0, 1], size_m: [1.0, 1.0]}
+plan:
+  survey:
+    - {station: tracker_1, targets: [nests], repeats: 2}
+"""
+
+
+def test_line_of_sight_blocks_hidden_targets(tmp_path):
+    p = tmp_path / 'minimal.yaml'
+    p.write_text(MINIMAL)
+    cell = Cell(p, seed=0)
+    ids = [int(e.payload['target_id'][0]) for e in cell.events('tracker')]
+    assert ids == [1, 1]
+    p.write_text(MINIMAL.replace('# hides nest 2 from the tracker', '\n    occludes: false'))
+    ids = [int(e.payload['target_id'][0]) for e in Cell(p, seed=0).events('tracker')]
+    assert ids == [1, 2, 1, 2]
+
+
+def test_truth_is_plain_yaml_for_every_builtin():
+    import yaml
+
+    from lsmetro_ros.sim.scenario import list_scenarios
+    for name in list_scenarios():
+        cell = Cell(name, seed=0, grid_spacing_m=2e-3)
+        text = yaml.safe_dump(cell.truth())
+        back = yaml.safe_load(text)
+        assert back['scenario'] == name and back['frames']['T_world_tracker_1'] == \
+            np.eye(4).tolist()
+        yaml.safe_dump(cell.certificates())
