@@ -267,6 +267,34 @@ def experiments_2_3(cell, events, *, T_tracker_igps, T_ics_scanner, pose_mode='n
     return {'exp2': np.array(e2), 'exp3': np.array(e3)}
 
 
+IGPS_METHODS = {'M-A': 'igps-tracker', 'M-B': 'igps-no-tracker', 'lsmetro': 'lsmetro'}
+
+
+def igps_calibrations(cell, events) -> tuple[dict, list[str]]:
+    """``{'M-A' | 'M-B' | 'lsmetro': (T_ics_scanner, report)}`` from core/calibration.py's
+    iGPS methods on an ``igps-cal`` run, or ``({}, [reason])`` while they are missing."""
+    from lsmetro_ros.core import calibration as ca
+    from lsmetro_ros.errors import LsmetroError
+
+    make = getattr(ca, 'igps_data_from_events', None)
+    if make is None:
+        return {}, ['not available: iGPS calibration methods igps-tracker (M-A) / '
+                    'igps-no-tracker (M-B) (core/calibration.igps_data_from_events)']
+    try:
+        data = make(events, cell.certificates())
+    except (LsmetroError, TypeError) as e:
+        return {}, [f'not available: iGPS calibration data: {e}']
+    out, notes = {}, []
+    truth = cell.truth()
+    for lab, m in IGPS_METHODS.items():
+        try:
+            r = ca.calibrate(m, data, truth=truth)
+            out[lab] = (np.asarray(r.T_ics_scanner), dict(r.report))
+        except LsmetroError as e:
+            notes.append(f'not available: calibration {m}: {e}')
+    return out, notes
+
+
 def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 1.0,
              exp23: bool = True, say=None) -> dict[str, Any]:
     from lsmetro_ros.sim.cell import Cell
@@ -286,6 +314,15 @@ def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 
             cell, events, T_tracker_igps=al[lab]['T_tracker_igps'], T_ics_scanner=T_true,
             pose_mode=mode)
     out['sphere_floor'] = out['sphere_floor_lsmetro']
+    cals, notes = igps_calibrations(cell, events)
+    out['notes'] += notes
+    out['calibrations'] = {k: v[1] for k, v in cals.items()}
+    for lab, (T_cal, _) in cals.items():
+        mode = 'dwell' if lab == 'lsmetro' else 'nearest'
+        al_lab = 'lsmetro' if lab == 'lsmetro' else 'paper'
+        out[f'sphere_{lab}'] = sphere_errors(
+            cell, events, T_tracker_igps=al[al_lab]['T_tracker_igps'], T_ics_scanner=T_cal,
+            pose_mode=mode)
     if exp23:
         say(f'seed {seed}: Experiments II-III (board at 5-6 m and 12-14 m)')
         sc2 = cm.reduced_scenario(EXP2_SCENARIO, viewpoints=3) if quick else EXP2_SCENARIO
@@ -296,6 +333,12 @@ def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 
         for mode, lab in (('nearest', 'paper'), ('dwell', 'lsmetro')):
             out[f'exp23_{lab}'] = experiments_2_3(
                 c2, ev2, T_tracker_igps=al2[lab]['T_tracker_igps'], T_ics_scanner=T_true2,
+                pose_mode=mode)
+        for lab, (T_cal, _) in cals.items():
+            mode = 'dwell' if lab == 'lsmetro' else 'nearest'
+            al_lab = 'lsmetro' if lab == 'lsmetro' else 'paper'
+            out[f'exp23_cal_{lab}'] = experiments_2_3(
+                c2, ev2, T_tracker_igps=al2[al_lab]['T_tracker_igps'], T_ics_scanner=T_cal,
                 pose_mode=mode)
     return out
 
@@ -319,12 +362,33 @@ def rows_from_runs(runs) -> list[cm.Row]:
     for table, ref, what in (('Table 2 (Experiment I)', TABLE2, ''),
                              ('Table 4 (Experiment II)', TABLE4, ''),
                              ('Table 6 (Experiment III)', TABLE6, '')):
+        key = {'Table 2 (Experiment I)': None, 'Table 4 (Experiment II)': 'exp2',
+               'Table 6 (Experiment III)': 'exp3'}[table]
+
+        def errs(lab, key=key):
+            if key is None:
+                parts = [r.get(f'sphere_{lab}') for r in runs]
+            else:
+                parts = [r.get(f'exp23_cal_{lab}', {}).get(key) for r in runs]
+            if any(p is None for p in parts):
+                return None
+            e = np.concatenate(parts)
+            return vf.error_statistics(e) if e.size else None
+
+        ls = errs('lsmetro')
         for meth, (mx, avg, sd) in ref.items():
+            st = errs(meth)
             for stat, pv in (('max', mx), ('avg', avg), ('std', sd)):
-                rows.append(cm.missing(
-                    PAPER, f'{table} {meth} error {stat}', pv,
-                    'iGPS calibration methods igps-tracker (M-A) / igps-no-tracker (M-B) '
-                    '(core/calibration.calibrate_igps)' + what))
+                if st is None:
+                    why = sorted({x.removeprefix('not available: ') for r in runs
+                                  for x in r['notes']}) or ['M-A / M-B calibrations']
+                    rows.append(cm.missing(PAPER, f'{table} {meth} error {stat}', pv,
+                                           '; '.join(why) + what))
+                    continue
+                rows.append(cm.Row(PAPER, f'{table} {meth} error {stat}', pv,
+                                   st[stat] * 1e3, None if ls is None else ls[stat] * 1e3,
+                                   None, note='lsmetro column: lsmetro calibration, fused '
+                                              'iGPS epochs', detail={'n': st['n']}))
     if floor.size and floor_p.size:
         st, sp = vf.error_statistics(floor), vf.error_statistics(floor_p)
         for stat in ('max', 'avg', 'std'):
@@ -350,9 +414,20 @@ def rows_from_runs(runs) -> list[cm.Row]:
                                     '12.6 m (config/verify/scenarios/igps-exp2.yaml); paper '
                                     'column: one iGPS epoch per scan, lsmetro: fused epochs',
                                detail={'n': sl['n'], 'seeds': n}))
-    for exp in ('I', 'II', 'III'):
-        rows.append(cm.missing(PAPER, f'Table 7 comparison, M-A / M-B Experiment {exp}', None,
-                               'the M-A / M-B rows of Tables 2, 4, 6 above'))
+    by = {r.metric: r for r in rows}
+    for exp, table in (('I', 'Table 2 (Experiment I)'), ('II', 'Table 4 (Experiment II)'),
+                       ('III', 'Table 6 (Experiment III)')):
+        for meth in ('M-A', 'M-B'):
+            for stat, col in (('max', 'Max Error'), ('avg', 'Average Error'),
+                              ('std', 'Standard Deviation')):
+                src = by[f'{table} {meth} error {stat}']
+                metric = f'Table 7 {meth} Experiment {exp} {col}'
+                if src.paper_method is None:
+                    rows.append(cm.missing(PAPER, metric, src.paper_value,
+                                           f'the {table} row ({src.note})'))
+                else:
+                    rows.append(cm.Row(PAPER, metric, src.paper_value, src.paper_method,
+                                       src.lsmetro, None, note=f'= {table} row'))
     return rows
 
 
