@@ -18,10 +18,13 @@ Publishes, latched (transient local, reliable), once the field is built:
   ``gcps``) and per station position (ns ``stations``), enlarged ``marker_scale`` times;
 * ``/diagnostics``: the build's state, variance factor, chi-square result, rejections.
 
+``use_sim_time`` defaults to true in live mode (the simulated cell's clock) and stays false
+when building from a bag.
+
 Example::
 
     field_builder --ros-args -p bag:=out/field_bag -p field_file:=out/field.yaml \\
-        -p scenario:=rlshs-field -p use_sim_time:=false
+        -p scenario:=rlshs-field
 """
 from __future__ import annotations
 
@@ -64,8 +67,11 @@ class FieldBuilder(Node):
         from sensor_msgs.msg import PointCloud2
         from visualization_msgs.msg import MarkerArray
 
-        C.use_sim_time_by_default(self)
         self.p = C.declare_params(self, DEFAULTS)
+        if not self.p['bag']:
+            # live: the survey's clock (sim time in the simulated cell); from a bag the
+            # build runs on the wall clock (nothing publishes /clock)
+            C.use_sim_time_by_default(self)
         latched = C.qos_subscriber(10, transient_local=True)
         self.pub_stations = self.create_publisher(PoseArray, '/field/stations', latched)
         self.pub_station_poses = self.create_publisher(PoseWithCovarianceStamped,
