@@ -739,6 +739,32 @@ def residual_stats(res: nw.BundleResult) -> dict[str, Any]:
     return out
 
 
+def observation_table(meas: Measurements, res: nw.BundleResult, *, limit: int = 20000):
+    """Per (station, GCP): residuals (range um, az/el arcsec), redundancy numbers and w.
+
+    NaN (JSON null) marks a scalar observation not used (rejected or removed).
+    At most ``limit`` rows (an empty list beyond: the field file's statistics remain).
+    """
+    if len(meas.obs) > limit:
+        return []
+    arcsec = 180.0 * 3600.0 / np.pi
+    scale = np.array([1e6, arcsec, arcsec])
+    out = []
+    for m in range(len(meas.obs)):
+        v = res.residuals[m] * scale
+        out.append({'station': meas.station_names[meas.obs.station[m]],
+                    'gcp': int(meas.gcp_ids[meas.obs.gcp[m]]),
+                    'residual_range_um': _num(v[0]), 'residual_az_arcsec': _num(v[1]),
+                    'residual_el_arcsec': _num(v[2]),
+                    'redundancy': [_num(x) for x in res.redundancy[m]],
+                    'w': [_num(x) for x in res.w[m]]})
+    return out
+
+
+def _num(x):
+    return float(x) if np.isfinite(x) else None
+
+
 # ---------------------------------------------------------------- quality
 
 def transfer_errors(meas: Measurements, keep, result: MethodResult) -> dict[str, Any]:
@@ -904,6 +930,7 @@ def _report(meas, keep, bars, results, rejected, method, datum, truth, bar_mode)
         rep['variance_factor_before_snooping'] = lm.info['variance_factor_before_snooping']
         rep['dof'] = lm.info['dof']
         rep['residuals'] = lm.info['residuals']
+        rep['observations'] = observation_table(meas, lm.bundle)
     return rep
 
 
