@@ -221,9 +221,13 @@ def three_point_transform(points_s, points_r, idx=None) -> np.ndarray:
 
 @dataclass
 class BursaWolf:
-    """``T_r_s`` (4x4 rigid part), ``scale`` (1 + u), cov (7, 7) of (dt, dtheta, u) in the
-    boxplus convention of core/se3 plus the scale, ``cov_pose`` its 6x6 block, the
-    residuals (n, 3) and chi2 (with the given covariances)."""
+    """``T_r_s`` (4x4: rotation and translation of ``p_r = scale R p_s + t``), ``scale``
+    (1 + u), cov (7, 7) of (dt, dtheta, u) in the boxplus convention of core/se3 plus the
+    scale, ``cov_pose`` its 6x6 block, the residuals (n, 3) and chi2.
+
+    ``T_r_s_rigid`` / ``cov_rigid``: the rigid transform (scale dropped) that agrees with the
+    similarity at the centroid of the points.  Dropping the scale from ``T_r_s`` itself
+    would move the points by ``(scale - 1) |p_r|``, metres away from a far origin."""
 
     T_r_s: np.ndarray
     scale: float
@@ -233,6 +237,8 @@ class BursaWolf:
     chi2: float
     dof: int
     iterations: int
+    T_r_s_rigid: np.ndarray | None = None
+    cov_rigid: np.ndarray | None = None
 
 
 def bursa_wolf(points_s, points_r, *, cov_s, cov_r, T0=None, with_scale: bool = True,
@@ -306,6 +312,16 @@ def bursa_wolf(points_s, points_r, *, cov_s, cov_r, T0=None, with_scale: bool = 
     cov = G @ cov_bw @ G.T
     r = res.reshape(-1)
     chi2 = float(r @ Wb @ r)
+    # the rigid transform that agrees with the similarity at the points' centroid
+    c_s = ps.mean(axis=0)
+    Rc = T[:3, :3] @ c_s
+    T_rigid = make_transform(T[:3, :3], T[:3, 3] + (s - 1.0) * Rc)
+    Jr = np.zeros((6, npar))
+    Jr[:6, :6] = np.eye(6)
+    if with_scale:
+        Jr[:3, 6] = Rc
+    cov_rigid = Jr @ cov @ Jr.T
     return BursaWolf(T_r_s=T, scale=float(s), cov=0.5 * (cov + cov.T),
                      cov_pose=0.5 * (cov[:6, :6] + cov[:6, :6].T), residuals=res, chi2=chi2,
-                     dof=3 * n - npar, iterations=it)
+                     dof=3 * n - npar, iterations=it, T_r_s_rigid=T_rigid,
+                     cov_rigid=0.5 * (cov_rigid + cov_rigid.T))

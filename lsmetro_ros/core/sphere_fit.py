@@ -22,6 +22,7 @@ a-posteriori variance factor ``sum(e^2) / (n - p)`` replaces ``sigma^2``.
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -95,7 +96,7 @@ def sphere_crlb(points_on_sphere, centre, *, sigma: float, radius_known: bool = 
 
 
 def fit_sphere(points, *, radius: float | None = None, sigma=None, centre0=None,
-               max_iter: int = 50, tol: float = 1e-12, max_condition: float = 1e10) -> SphereFit:
+               max_iter: int = 50, tol: float = 1e-10, max_condition: float = 1e10) -> SphereFit:
     """Geometric least-squares sphere through ``points`` (N, 3), metres.
 
     radius : known radius (m) to hold fixed; None estimates it.
@@ -145,11 +146,12 @@ def fit_sphere(points, *, radius: float | None = None, sigma=None, centre0=None,
         e = np.linalg.norm(p - x[:3], axis=1) - x[3]
         J = sphere_jacobian(p, x[:3])[:, :npar]
         We, WJ = w * e, w[:, None] * J
-        cost_now = float(We @ We)
+        cost_now = float(np.einsum('i,i->', We, We))
         if cost is None:
             cost = cost_now
-        H = WJ.T @ WJ
-        g = WJ.T @ We
+        # einsum, not BLAS: tall-skinny products gain nothing from (oversubscribed) threads
+        H = np.einsum('ni,nj->ij', WJ, WJ)
+        g = np.einsum('ni,n->i', WJ, We)
         step = np.linalg.solve(H + lam * np.diag(np.diag(H)), -g)
         x_new = x.copy()
         x_new[:npar] += step
@@ -157,7 +159,7 @@ def fit_sphere(points, *, radius: float | None = None, sigma=None, centre0=None,
         cost_new = float(np.sum((w * e_new) ** 2))
         if cost_new <= cost_now:
             x, cost, lam = x_new, cost_new, max(lam / 10.0, 1e-12)
-            if np.linalg.norm(step) < tol + 1e-10 * np.linalg.norm(x[:3]):
+            if np.linalg.norm(step) < tol or cost_now - cost_new <= 1e-12 * cost_now:
                 break
         else:
             lam *= 10.0
@@ -166,7 +168,7 @@ def fit_sphere(points, *, radius: float | None = None, sigma=None, centre0=None,
     e = np.linalg.norm(p - x[:3], axis=1) - x[3]
     J = sphere_jacobian(p, x[:3])[:, :npar]
     WJ = w[:, None] * J
-    H = WJ.T @ WJ
+    H = np.einsum('ni,nj->ij', WJ, WJ)
     ev = np.linalg.eigvalsh(H)
     cond = ev[-1] / max(ev[0], 1e-300)
     if cond > max_condition:
@@ -174,7 +176,7 @@ def fit_sphere(points, *, radius: float | None = None, sigma=None, centre0=None,
                               f'{max_condition:.3g}; too small a cap?)')
     Hinv = np.linalg.inv(H)
     if sigma is None:
-        s0 = float(e @ e) / max(n - npar, 1)
+        s0 = float(np.einsum('i,i->', e, e)) / max(n - npar, 1)
         cov = s0 * Hinv
     else:
         cov = Hinv
@@ -243,25 +245,38 @@ def ransac_sphere(points, *, radius: float | None = None, radius_tolerance: floa
     return cb, rb, mask
 
 
-def _trimmed_refine(pts, idx, c0, r0, *, radius, sigma, min_inliers, n_sigma=3.0, rounds=6):
-    """Geometric fit on ``pts[idx]`` with iterative n-sigma (MAD) trimming of residuals."""
-    sel = idx
+def _trimmed_refine(pts, idx, c0, r0, *, radius, sigma, min_inliers, n_sigma=3.0, rounds=5,
+                    subsample=4000, rng=None):
+    """Geometric fit on ``pts[idx]`` with iterative n-sigma (MAD) trimming of residuals.
+
+    The trimming rounds run on a random subset of at most ``subsample`` points (the robust
+    scale and the centre need no more); the final fit uses every point of the shell within
+    the final threshold.
+    """
+    rng = np.random.default_rng(rng)
+    sub = idx if idx.size <= subsample else np.sort(rng.choice(idx, subsample, replace=False))
+    sel = sub
     fit = None
+    thr = None
     for _ in range(rounds):
-        if sel.size < min_inliers:
+        if sel.size < min(min_inliers, sub.size):
             break
-        fit = fit_sphere(pts[sel], radius=radius, centre0=c0 if fit is None else fit.centre)
-        e = np.linalg.norm(pts[idx] - fit.centre, axis=1) - fit.radius
+        fit = fit_sphere(pts[sel], radius=radius, centre0=c0 if fit is None else fit.centre,
+                         sigma=sigma)
+        e = np.linalg.norm(pts[sub] - fit.centre, axis=1) - fit.radius
         robust = 1.4826 * np.median(np.abs(e - np.median(e)))
         thr = n_sigma * max(robust, 1e-9)
-        new = idx[np.abs(e) < thr]
+        new = sub[np.abs(e) < thr]
         if new.size == sel.size and np.array_equal(new, sel):
             break
         sel = new
-    if fit is None or sel.size < min_inliers:
+    if fit is None:
         return None, sel
-    fit = fit_sphere(pts[sel], radius=radius, centre0=fit.centre,
-                     sigma=None if sigma is None else sigma)
+    e = np.linalg.norm(pts[idx] - fit.centre, axis=1) - fit.radius
+    sel = idx[np.abs(e) < thr]
+    if sel.size < min_inliers:
+        return None, sel
+    fit = fit_sphere(pts[sel], radius=radius, centre0=fit.centre, sigma=sigma)
     return fit, sel
 
 
@@ -270,6 +285,7 @@ def fit_spheres(points, *, nominal_radius: float, known_radius: bool = False,
                 voxel_size: float | None = None, outlier_radius: float | None = None,
                 outlier_min_points: int = 6, plane_threshold: float | None = None,
                 remove_planes: bool = True, max_planes: int = 3,
+                plane_iterations: int = 2000, plane_subsample: int = 4000,
                 cluster_eps: float | None = None, min_cluster_points: int = 30,
                 ransac_threshold: float | None = None, ransac_iterations: int = 300,
                 min_inliers: int = 50, sigma: float | None = None,
@@ -291,6 +307,9 @@ def fit_spheres(points, *, nominal_radius: float, known_radius: bool = False,
     Raises DegenerateError naming the reason when no sphere passes (too few inliers,
     radius far from nominal).
     """
+    # open3d's OpenMP threads spin-wait by default; on a shared (oversubscribed) machine
+    # that makes a fit 5x slower.  Only effective before open3d's first import.
+    os.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')
     import open3d as o3d
 
     pts = as_points(points, 'points')
@@ -318,10 +337,17 @@ def fit_spheres(points, *, nominal_radius: float, known_radius: bool = False,
             n_now = len(pcd.points)
             if n_now < 3 * min_cluster_points:
                 break
-            _, inl = pcd.segment_plane(distance_threshold=plane_thr, ransac_n=3,
-                                       num_iterations=500)
-            inl = np.asarray(inl)
-            if inl.size < 0.1 * n_now:
+            # RANSAC on a random subset (the background may be a small fraction of the
+            # points: many hypotheses are needed, and each costs one pass over the subset),
+            # then the plane's inliers among all points
+            allp = np.asarray(pcd.points)
+            sub = pcd if n_now <= plane_subsample else pcd.select_by_index(
+                np.sort(rng.choice(n_now, plane_subsample, replace=False)).tolist())
+            model, _ = sub.segment_plane(distance_threshold=plane_thr, ransac_n=3,
+                                         num_iterations=plane_iterations)
+            model = np.asarray(model)
+            inl = np.flatnonzero(np.abs(allp @ model[:3] + model[3]) < plane_thr)
+            if inl.size < 0.05 * n_now:
                 break
             ip = np.asarray(pcd.points)[inl]
             extent = np.ptp(ip, axis=0)
@@ -353,7 +379,7 @@ def fit_spheres(points, *, nominal_radius: float, known_radius: bool = False,
         shell = np.flatnonzero(np.abs(d - R) < max(rthr, 2 * base))
         try:
             fit, sel = _trimmed_refine(pts, shell, c0, R, radius=R if known_radius else None,
-                                       sigma=sigma, min_inliers=min_inliers)
+                                       sigma=sigma, min_inliers=min_inliers, rng=rng)
         except DegenerateError as e:
             diag.append({'cluster': lab, 'points': int(cl.shape[0]), 'reason': str(e)})
             continue
@@ -361,9 +387,16 @@ def fit_spheres(points, *, nominal_radius: float, known_radius: bool = False,
             diag.append({'cluster': lab, 'points': int(cl.shape[0]),
                          'reason': f'too few inliers ({sel.size} < {min_inliers})'})
             continue
-        if not known_radius and abs(fit.radius - R) > rtol:
+        r_check = fit.radius
+        if known_radius:  # a flat or tiny patch also fits a sphere of a given radius
+            try:
+                chk = sel if sel.size <= 4000 else rng.choice(sel, 4000, replace=False)
+                r_check = fit_sphere(pts[chk], centre0=fit.centre).radius
+            except DegenerateError:
+                r_check = np.inf
+        if abs(r_check - R) > rtol:
             diag.append({'cluster': lab, 'points': int(cl.shape[0]),
-                         'reason': f'radius {fit.radius * 1e3:.4f} mm far from nominal '
+                         'reason': f'radius {r_check * 1e3:.4f} mm far from nominal '
                                    f'{R * 1e3:.4f} mm (tolerance {rtol * 1e3:.4f} mm)'})
             continue
         fit.inliers = sel

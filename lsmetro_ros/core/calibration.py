@@ -1,0 +1,826 @@
+"""Calibration of ``T_ics_scanner``: the papers' methods and the project's own.
+
+Methods (``METHODS``):
+
+* ``conventional`` -- the indirect method RLSHS compares against (Fig. 11): per position
+  ``T_tracker_scanner`` and ``T_tracker_ics`` by unweighted SVD registration of the raw
+  (repeat-averaged) points, ``T_ics_scanner = T_tracker_ics^-1 T_tracker_scanner`` (eq. 6),
+  averaged over the positions.
+* ``rlshs-mnct`` -- RLSHS §3: distance-constrained correction of the common points of both
+  instruments and of the ICS nests (§3.3, with virtual points, Fig. 6), three-point initial
+  transform and the weighted Bursa-Wolf correction (§3.4) of each transform, eq. 7 per
+  position, positions combined by their covariances.
+* ``igps-tracker`` (M-A) / ``igps-no-tracker`` (M-B) -- the iGPS paper's eq. 1-2, 8-9 and
+  eq. 3, 10-12 (see :func:`calibrate_igps`).
+* ``lsmetro`` -- one weighted adjustment of all observations of the run (every fused tracker
+  point with its 3x3 covariance, every sphere centre with its covariance, the CMM
+  certificates as priors) on SE(3) x R^3, giving the full 6x6 covariance of
+  ``T_ics_scanner`` (:class:`Adjustment`).
+
+The module holds the adjustment engine (:class:`Adjustment`), the extraction of a
+calibration run from measurement events (``(t_ns, topic, payload)`` as ``sim.cell`` and
+``io.bag.read_payloads`` give them; no ROS here) and the methods.  Every method returns a
+:class:`CalibrationResult` whose ``report`` holds the paper's error measure and, given the
+truth, the errors against it and the CRLB ratio.
+
+Adjustment unknowns are named poses (4x4, perturbed with ``se3.boxplus``: parent-frame
+rotation vector and additive translation, REP 103 order) and named points (3,).
+Observations: ``point_obs(y, cov, chain, point)`` -- a point ``y`` (3,) with covariance
+modelled as ``T_1^{s_1} ... T_n^{s_n} p`` (``chain = [(pose, +1 | -1), ...]``, ``p`` a point
+unknown or a fixed (3,) array); ``pose_prior``; ``point_prior``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from itertools import product
+from typing import Any
+
+import numpy as np
+
+from lsmetro_ros.core.fusion import fuse_points
+from lsmetro_ros.core.handeye import so3_left_jac_inv, solve_axb
+from lsmetro_ros.core.registration import registration_covariance, rigid_transform
+from lsmetro_ros.core.rlshs_calib import (
+    VirtualPoint,
+    bursa_wolf,
+    distance_constrained_adjustment,
+    largest_triangle,
+)
+from lsmetro_ros.core.se3 import (
+    boxminus,
+    boxplus,
+    compose_covariance,
+    invert,
+    invert_covariance,
+    skew,
+    transform_points,
+)
+from lsmetro_ros.core.sphere_fit import fit_spheres
+from lsmetro_ros.errors import ConvergenceError, DegenerateError, InputError
+
+__all__ = ['METHODS', 'Adjustment', 'AdjustmentResult', 'CalibrationResult', 'MnctPosition',
+           'MnctData', 'mnct_data_from_events', 'match_to_nominal', 'calibrate_mnct',
+           'calibrate', 'pose_errors']
+
+METHODS = ('rlshs-mnct', 'conventional', 'igps-tracker', 'igps-no-tracker', 'lsmetro')
+KIND_ICS, KIND_MNCT, KIND_SPHERE = 1, 2, 3
+
+# ============================================================== adjustment engine
+
+@dataclass
+class AdjustmentResult:
+    """Estimated poses and points, the full covariance and the residual statistics."""
+
+    poses: dict
+    points: dict
+    cov: np.ndarray
+    index: dict
+    chi2: float
+    dof: int
+    iterations: int
+    condition: float
+    residuals: list
+
+    @property
+    def variance_factor(self) -> float:
+        return self.chi2 / self.dof if self.dof > 0 else float('nan')
+
+    def block(self, name: str) -> np.ndarray:
+        i, n = self.index[name]
+        return self.cov[i:i + n, i:i + n].copy()
+
+
+class Adjustment:
+    """Build with ``add_pose`` / ``add_point`` and the observation methods, then ``solve``."""
+
+    def __init__(self):
+        self.poses: dict[str, np.ndarray] = {}
+        self.points: dict[str, np.ndarray] = {}
+        self.order: list[str] = []
+        self.obs: list[tuple] = []
+
+    # ---- unknowns
+    def add_pose(self, name: str, T0) -> None:
+        if name in self.poses or name in self.points:
+            raise InputError('name', 'a new unknown', name)
+        self.poses[name] = np.array(T0, dtype=np.float64)
+        self.order.append(name)
+
+    def add_point(self, name: str, x0) -> None:
+        if name in self.poses or name in self.points:
+            raise InputError('name', 'a new unknown', name)
+        self.points[name] = np.array(x0, dtype=np.float64).reshape(3)
+        self.order.append(name)
+
+    # ---- observations
+    def point_obs(self, y, cov, chain, point, *, tag=None) -> None:
+        for name, s in chain:
+            if name not in self.poses or s not in (1, -1):
+                raise InputError('chain', 'known pose names with sign +1 or -1', (name, s))
+        if isinstance(point, str) and point not in self.points:
+            raise InputError('point', 'a known point name or a fixed (3,) array', point)
+        self.obs.append(('pt', np.asarray(y, dtype=np.float64).reshape(3),
+                         np.asarray(cov, dtype=np.float64).reshape(3, 3), list(chain),
+                         point if isinstance(point, str) else np.asarray(point, float), tag))
+
+    def pose_prior(self, name, T, cov, *, tag=None) -> None:
+        if name not in self.poses:
+            raise InputError('name', 'a known pose', name)
+        self.obs.append(('pose', np.asarray(T, dtype=np.float64),
+                         np.asarray(cov, dtype=np.float64).reshape(6, 6), name, None, tag))
+
+    def point_prior(self, name, x, cov, *, tag=None) -> None:
+        if name not in self.points:
+            raise InputError('name', 'a known point', name)
+        self.obs.append(('prior', np.asarray(x, dtype=np.float64).reshape(3),
+                         np.asarray(cov, dtype=np.float64).reshape(3, 3), name, None, tag))
+
+    # ---- model
+    def _index(self):
+        idx, i = {}, 0
+        for name in self.order:
+            n = 6 if name in self.poses else 3
+            idx[name] = (i, n)
+            i += n
+        return idx, i
+
+    @staticmethod
+    def chain_point(poses, points, chain, point):
+        """``y`` (3,) of a chain observation and the per-link data for the Jacobian."""
+        p = points[point] if isinstance(point, str) else point
+        # suffix points q_i (the point as the i-th link sees it) from the right
+        qs = [None] * len(chain)
+        q = p.copy()
+        for i in range(len(chain) - 1, -1, -1):
+            qs[i] = q
+            T = poses[chain[i][0]]
+            q = T[:3, :3] @ q + T[:3, 3] if chain[i][1] == 1 else T[:3, :3].T @ (q - T[:3, 3])
+        return q, qs
+
+    def _point_jac(self, poses, points, chain, point, idx, npar):
+        y, qs = self.chain_point(poses, points, chain, point)
+        J = np.zeros((3, npar))
+        RL = np.eye(3)  # rotation of the prefix
+        for (name, s), q in zip(chain, qs, strict=True):
+            T = poses[name]
+            R, t = T[:3, :3], T[:3, 3]
+            i, _ = idx[name]
+            if s == 1:
+                J[:, i:i + 3] += RL
+                J[:, i + 3:i + 6] += -RL @ skew(R @ q)
+                RL = RL @ R
+            else:
+                A = RL @ R.T
+                J[:, i:i + 3] += -A
+                J[:, i + 3:i + 6] += A @ skew(q - t)
+                RL = A
+        if isinstance(point, str):
+            i, _ = idx[point]
+            J[:, i:i + 3] += RL
+        return y, J
+
+    def linearise(self, poses=None, points=None):
+        """Whitened Jacobian rows: (H, g, chi2, residual list) at the given values."""
+        poses = self.poses if poses is None else poses
+        points = self.points if points is None else points
+        idx, npar = self._index()
+        H = np.zeros((npar, npar))
+        g = np.zeros(npar)
+        chi2 = 0.0
+        res = []
+        for kind, y, C, a, b, tag in self.obs:
+            if kind == 'pt':
+                f, Jf = self._point_jac(poses, points, a, b, idx, npar)
+                r = y - f
+                J = -Jf
+            elif kind == 'prior':
+                r = y - points[a]
+                J = np.zeros((3, npar))
+                i, _ = idx[a]
+                J[:, i:i + 3] = -np.eye(3)
+            else:  # pose prior: r = boxminus(T_meas, T)
+                T = poses[a]
+                r = boxminus(y, T)
+                J = np.zeros((6, npar))
+                i, _ = idx[a]
+                J[:3, i:i + 3] = -np.eye(3)
+                J[3:, i + 3:i + 6] = -so3_left_jac_inv(-r[3:])
+            W = np.linalg.inv(C)
+            H += J.T @ W @ J
+            g += J.T @ W @ r
+            chi2 += float(r @ W @ r)
+            res.append((tag, r))
+        return H, g, chi2, res
+
+    def _apply(self, d, idx):
+        poses = {n: boxplus(T, d[idx[n][0]:idx[n][0] + 6]) for n, T in self.poses.items()}
+        points = {n: x + d[idx[n][0]:idx[n][0] + 3] for n, x in self.points.items()}
+        return poses, points
+
+    def information(self, poses=None, points=None) -> np.ndarray:
+        """Fisher information at the given values (e.g. the truth: its inverse is the CRLB)."""
+        return self.linearise(poses, points)[0]
+
+    def solve(self, *, max_iter: int = 30, tol: float = 1e-12,
+              max_condition: float = 1e14) -> AdjustmentResult:
+        """Gauss-Newton with step halving; raises DegenerateError when the normal matrix is
+        singular (condition of its correlation form above ``max_condition``)."""
+        idx, npar = self._index()
+        nobs = sum(3 if o[0] in ('pt', 'prior') else 6 for o in self.obs)
+        if nobs < npar:
+            raise DegenerateError(f'adjustment: {nobs} observations for {npar} unknowns')
+        H, g, chi2, _ = self.linearise()
+        it = 0
+        for it in range(1, max_iter + 1):  # noqa: B007 (reported)
+            D = np.sqrt(np.maximum(np.diag(H), 1e-300))
+            Hn = H / np.outer(D, D)
+            try:
+                d = -np.linalg.solve(Hn, g / D) / D
+            except np.linalg.LinAlgError:
+                raise DegenerateError('adjustment: singular normal matrix') from None
+            step = 1.0
+            while True:
+                poses, points = self._apply(step * d, idx)
+                H2, g2, chi2_2, _ = self.linearise(poses, points)
+                if chi2_2 <= chi2 * (1 + 1e-12) or step < 1e-6:
+                    break
+                step *= 0.5
+            self.poses, self.points = poses, points
+            H, g, chi2_old, chi2 = H2, g2, chi2, chi2_2
+            if np.max(np.abs(step * d)) < tol or abs(chi2_old - chi2) < 1e-12 * max(chi2, 1):
+                break
+        else:
+            raise ConvergenceError(f'adjustment did not converge in {max_iter} iterations')
+        H, g, chi2, res = self.linearise()
+        D = np.sqrt(np.maximum(np.diag(H), 1e-300))
+        ev = np.linalg.eigvalsh(H / np.outer(D, D))
+        cond = float(ev[-1] / max(ev[0], 1e-300))
+        if cond > max_condition:
+            raise DegenerateError(f'adjustment poorly determined: condition {cond:.3g} > '
+                                  f'{max_condition:.3g}')
+        cov = np.linalg.inv(H)
+        return AdjustmentResult(poses={k: v.copy() for k, v in self.poses.items()},
+                                points={k: v.copy() for k, v in self.points.items()},
+                                cov=0.5 * (cov + cov.T), index=idx, chi2=chi2,
+                                dof=nobs - npar, iterations=it, condition=cond, residuals=res)
+
+
+
+# ============================================================== calibration runs (MNCT)
+
+@dataclass
+class MnctPosition:
+    """One relative position of tracker, scanner and MNCT (RLSHS §5.2).
+
+    station : tracker frame name (``tracker_<k>``).
+    tracker_mnct : {target_id: (xyz (3,), cov (3, 3))} MNCT ball centres in the station
+        frame, repeats fused.
+    tracker_ics : {nest_id: (xyz, cov)} ICS nests in the station frame while the scanner
+        rested at this position, repeats fused.
+    scanner : {target_id: (xyz, cov)} sphere centres in the scanner frame, scans fused.
+    n_scans : scans used.
+    """
+
+    station: str
+    tracker_mnct: dict
+    tracker_ics: dict
+    scanner: dict
+    n_scans: int = 0
+
+
+@dataclass
+class MnctData:
+    """A calibration run on the MNCT with the published certificates (no truth)."""
+
+    positions: list
+    mnct_nominal: dict          # {target_id: xyz in the MNCT frame}
+    mnct_sigma: float           # per-coordinate CMM sigma (m)
+    ics_nominal: dict           # {nest_id: xyz in the ICS frame}
+    ics_sigma: float
+    ball_radius: float
+
+
+def _fuse(items):
+    """Fuse a list of (xyz, cov) of one point."""
+    x = np.array([i[0] for i in items])
+    C = np.array([i[1] for i in items])
+    return fuse_points(x, C)
+
+
+def _rows_cov(p, k):
+    return np.array([[p['cov_xx'][k], p['cov_xy'][k], p['cov_xz'][k]],
+                     [p['cov_xy'][k], p['cov_yy'][k], p['cov_yz'][k]],
+                     [p['cov_xz'][k], p['cov_yz'][k], p['cov_zz'][k]]])
+
+
+def _cloud_points(payload):
+    cl = payload.get('cloud') if isinstance(payload, dict) else None
+    if cl is None:
+        cl = payload.get('points')
+    return np.stack([np.asarray(cl['x'], float), np.asarray(cl['y'], float),
+                     np.asarray(cl['z'], float)], axis=1)
+
+
+def _settled_intervals(events):
+    """[(t0, t1)] where /robot/moving was False."""
+    out, t0 = [], None
+    for t, topic, p in events:
+        if topic != '/robot/moving':
+            continue
+        moving = bool(p['data'] if isinstance(p, dict) else p)
+        if not moving and t0 is None:
+            t0 = t
+        elif moving and t0 is not None:
+            out.append((t0, t))
+            t0 = None
+    if t0 is not None:
+        out.append((t0, np.iinfo(np.int64).max))
+    return out
+
+
+def match_to_nominal(points, nominal: dict, *, tol: float = 3e-4):
+    """All assignments of measured centres (N, 3) to nominal ids consistent with a rigid
+    motion: list of ``(ids (N,) array, rms m)``, best first.
+
+    A symmetric artifact gives several (its symmetries); the caller resolves them.
+    Raises DegenerateError when fewer than 3 points or no assignment fits within ``tol``.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    ids = np.array(sorted(nominal))
+    Q = np.array([nominal[i] for i in ids])
+    if p.shape[0] < 3:
+        raise DegenerateError(f'sphere identification needs >= 3 centres, got {p.shape[0]}')
+    i, j, k = largest_triangle(p)
+    dij, dik, djk = (np.linalg.norm(p[a] - p[b]) for a, b in ((i, j), (i, k), (j, k)))
+    D = np.linalg.norm(Q[:, None] - Q[None], axis=2)
+    found = {}
+    for a, b, c in product(range(len(ids)), repeat=3):
+        if len({a, b, c}) < 3:
+            continue
+        if (abs(D[a, b] - dij) > tol or abs(D[a, c] - dik) > tol or abs(D[b, c] - djk) > tol):
+            continue
+        T = rigid_transform(Q[[a, b, c]], p[[i, j, k]])
+        mapped = transform_points(T, Q)
+        dist = np.linalg.norm(p[:, None] - mapped[None], axis=2)
+        assign = np.argmin(dist, axis=1)
+        if len(set(assign.tolist())) < len(assign) or np.any(dist[np.arange(len(p)), assign]
+                                                              > tol):
+            continue
+        T = rigid_transform(Q[assign], p)
+        rms = float(np.sqrt(np.mean(np.sum((transform_points(T, Q[assign]) - p) ** 2, 1))))
+        key = tuple(ids[assign].tolist())
+        if rms < tol and (key not in found or rms < found[key]):
+            found[key] = rms
+    if not found:
+        raise DegenerateError(f'sphere identification: the {len(p)} centres match no subset '
+                              f'of the nominal target within {tol * 1e3:.3g} mm')
+    return sorted(((np.array(k), v) for k, v in found.items()), key=lambda kv: kv[1])
+
+
+def mnct_data_from_events(events, certificates: dict, *, min_inliers: int = 200,
+                          progress=None) -> MnctData:
+    """Gather an MNCT calibration run from ``(t_ns, topic, payload)`` events.
+
+    certificates : ``cell.certificates()`` / ``certificates.yaml`` (MNCT artifact points,
+        radii, CMM sigma; rig ICS nests).
+    Scans and ICS-nest measurements are taken only while ``/robot/moving`` is false; each
+    settled interval with scans and >= 3 ICS nests is one position.  Sphere centres are
+    identified against the MNCT certificate (its symmetries are resolved later, in
+    :func:`resolve_symmetry`).
+    """
+    events = sorted(events, key=lambda e: e[0])
+    arts = certificates.get('artifacts', {})
+    mnct = next((a for a in arts.values() if a.get('type') == 'mnct' or a.get('kind') == 2),
+                None)
+    if mnct is None:
+        raise InputError('certificates', 'an MNCT artifact (type mnct)', sorted(arts))
+    nominal = {int(k): np.asarray(v, float) for k, v in mnct['points'].items()}
+    radii = [float(r) for r in mnct.get('radii', {}).values()]
+    radius = float(np.median(radii)) if radii else 0.00635
+    rig = certificates.get('rig', {})
+    ics_nom = {int(k): np.asarray(v, float) for k, v in rig.get('ics_nests', {}).items()}
+    if len(ics_nom) < 3:
+        raise InputError('certificates', 'rig.ics_nests with >= 3 nests', len(ics_nom))
+    ms = float(mnct.get('distance_sigma_m', 1e-6)) / np.sqrt(2.0)
+    isg = float(rig.get('distance_sigma_m', 1e-6)) / np.sqrt(2.0)
+    settled = _settled_intervals(events)
+
+    def interval(t):
+        for n, (a, b) in enumerate(settled):
+            if a <= t < b:
+                return n
+        return None
+
+    mnct_obs: dict = {}
+    ics_obs: dict = {}
+    scans: dict = {}
+    for t, topic, p in events:
+        if topic == '/tracker/measurements':
+            st = p['frame_id']
+            for k in range(len(p['kind'])):
+                xyz = np.array([p['x'][k], p['y'][k], p['z'][k]], float)
+                tid, kind = int(p['target_id'][k]), int(p['kind'][k])
+                if kind == KIND_MNCT and tid in nominal:
+                    mnct_obs.setdefault(st, {}).setdefault(tid, []).append((xyz, _rows_cov(p, k)))
+                elif kind == KIND_ICS and tid in ics_nom:
+                    n = interval(t)
+                    if n is not None:
+                        ics_obs.setdefault(n, {}).setdefault(st, {}).setdefault(
+                            tid, []).append((xyz, _rows_cov(p, k)))
+        elif topic == '/scanner/points':
+            n = interval(t)
+            if n is not None:
+                scans.setdefault(n, []).append(_cloud_points(p))
+    positions = []
+    n_total = sum(len(v) for v in scans.values())
+    done = 0
+    for n in sorted(scans):
+        if n not in ics_obs:
+            continue
+        st = max(ics_obs[n], key=lambda s: sum(len(v) for v in ics_obs[n][s].values()))
+        ics = {tid: _fuse(v) for tid, v in ics_obs[n][st].items()}
+        if len(ics) < 3 or st not in mnct_obs:
+            continue
+        per_scan = []
+        for pts in scans[n]:
+            fits = fit_spheres(pts, nominal_radius=radius, known_radius=True,
+                               min_inliers=min_inliers)
+            per_scan.append(fits)
+            done += 1
+            if progress:
+                progress(done, n_total)
+        ref = np.array([f.centre for f in per_scan[0]])
+        cand = match_to_nominal(ref, nominal)
+        ids = cand[0][0]
+        groups: dict = {}
+        for fits in per_scan:
+            for f in fits:
+                d = np.linalg.norm(ref - f.centre, axis=1)
+                j = int(np.argmin(d))
+                if d[j] < 0.5e-3:
+                    groups.setdefault(int(ids[j]), []).append((f.centre, f.cov_centre))
+        scanner = {tid: _fuse(v) for tid, v in groups.items()}
+        pos = MnctPosition(st, {tid: _fuse(v) for tid, v in mnct_obs[st].items()}, ics,
+                           scanner, len(per_scan))
+        pos.candidates = [c[0] for c in cand]  # id orders for the reference centres
+        pos.reference = ref
+        pos.groups_raw = groups
+        positions.append(pos)
+    if not positions:
+        raise DegenerateError('calibration run: no position with scans, >= 3 ICS nests and '
+                              'tracker MNCT measurements (too few poses)')
+    data = MnctData(positions, nominal, ms, ics_nom, isg, radius)
+    resolve_symmetry(data)
+    return data
+
+
+def _with_ids(pos, ids):
+    """Re-key a position's scanner centres with another candidate id order."""
+    old = pos.candidates[0]
+    remap = {int(a): int(b) for a, b in zip(old, ids, strict=True)}
+    return {remap[k]: v for k, v in pos.scanner.items()}
+
+
+def resolve_symmetry(data: MnctData) -> None:
+    """Choose, per position, the id assignment that makes ``T_ics_scanner`` agree across
+    positions (a symmetric target has several rigid matches per view); in place."""
+    cands = []
+    for pos in data.positions:
+        xs = []
+        for ids in pos.candidates:
+            sc = _with_ids(pos, ids)
+            try:
+                X, _ = _conventional_position(pos, sc, data)
+            except DegenerateError:
+                X = None
+            xs.append((ids, sc, X))
+        cands.append([c for c in xs if c[2] is not None])
+    if any(not c for c in cands):
+        raise DegenerateError('sphere identification failed at a position')
+    if len(data.positions) == 1:
+        if len(cands[0]) > 1:
+            raise DegenerateError('sphere identification ambiguous: the target is symmetric '
+                                  'and one position cannot resolve it (too few poses)')
+        data.positions[0].scanner = cands[0][0][1]
+        return
+    best, best_cost = None, np.inf
+    for combo in product(*[range(len(c)) for c in cands]):
+        Xs = [cands[k][i][2] for k, i in enumerate(combo)]
+        cost = 0.0
+        for a in range(len(Xs)):
+            for b in range(a + 1, len(Xs)):
+                d = boxminus(Xs[a], Xs[b])
+                cost += np.sum(d[:3] ** 2) + 0.1 ** 2 * np.sum(d[3:] ** 2)
+        if cost < best_cost:
+            best, best_cost = combo, cost
+    for k, i in enumerate(best):
+        data.positions[k].scanner = cands[k][i][1]
+
+
+# ------------------------------------------------------------------ per-position steps
+
+def _pairs(d_meas, d_nom):
+    ids = sorted(set(d_meas) & set(d_nom))
+    return ids, np.array([d_meas[i][0] for i in ids]), np.array([d_meas[i][1] for i in ids]), \
+        np.array([d_nom[i] for i in ids])
+
+
+def _conventional_position(pos, scanner, data):
+    """Raw SVD registrations at one position: (T_ics_scanner, T_tracker_ics)."""
+    ids = sorted(set(scanner) & set(pos.tracker_mnct))
+    if len(ids) < 3:
+        raise DegenerateError(f'position at {pos.station}: {len(ids)} common points (< 3)')
+    ps = np.array([scanner[i][0] for i in ids])
+    pt = np.array([pos.tracker_mnct[i][0] for i in ids])
+    T_t_s = rigid_transform(ps, pt)
+    nid, q_t, _, q_n = _pairs(pos.tracker_ics, data.ics_nominal)
+    T_t_i = rigid_transform(q_n, q_t)
+    return invert(T_t_i) @ T_t_s, T_t_i
+
+
+def _default_virtuals(nominal_pts):
+    """Two virtual points (Fig. 6) on the largest triangle, one either side."""
+    a, b, c = largest_triangle(nominal_pts)
+    size = np.linalg.norm(nominal_pts[b] - nominal_pts[a])
+    return [VirtualPoint(a, b, c, 0.5 * size), VirtualPoint(a, b, c, -0.5 * size)]
+
+
+@dataclass
+class CalibrationResult:
+    """``T_ics_scanner`` (4x4) with its 6x6 covariance and the method's report."""
+
+    method: str
+    T_ics_scanner: np.ndarray
+    cov: np.ndarray
+    report: dict = field(default_factory=dict)
+    residuals: dict = field(default_factory=dict)
+    per_position: list = field(default_factory=list)   # (T_tracker_ics, points used) for
+    extra: dict = field(default_factory=dict)          # the paper's error measure
+
+
+def _mean_pose(Xs, covs=None):
+    A = np.array([np.eye(4)] * len(Xs))
+    he = solve_axb(A, np.array(Xs), cov_B=None if covs is None else np.array(covs))
+    return he.X, he.cov
+
+
+def _conventional(data: MnctData) -> CalibrationResult:
+    Xs, covs, per = [], [], []
+    for pos in data.positions:
+        X, T_t_i = _conventional_position(pos, pos.scanner, data)
+        ids, ps, Cs, _ = _pairs(pos.scanner, data.mnct_nominal)
+        ids = [i for i in ids if i in pos.tracker_mnct]
+        ps = np.array([pos.scanner[i][0] for i in ids])
+        pt = np.array([pos.tracker_mnct[i][0] for i in ids])
+        Ct = np.array([pos.tracker_mnct[i][1] for i in ids])
+        Cs = np.array([pos.scanner[i][1] for i in ids])
+        T_t_s = T_t_i @ X
+        c_ts = registration_covariance(T_t_s, ps, cov_b=Cs, cov_a=Ct)
+        nid, q_t, C_q, q_n = _pairs(pos.tracker_ics, data.ics_nominal)
+        c_ti = registration_covariance(T_t_i, q_n, cov_b=np.eye(3) * data.ics_sigma ** 2,
+                                       cov_a=C_q)
+        T_i_t, c_it = invert_covariance(T_t_i, c_ti)
+        _, cX = compose_covariance(T_i_t, c_it, T_t_s, c_ts)
+        Xs.append(X)
+        covs.append(cX)
+        per.append((T_t_i, ps, pt))
+    X, _ = _mean_pose(Xs)
+    cov = np.mean(covs, axis=0) / len(Xs)  # unweighted mean of (nearly) independent terms
+    return CalibrationResult('conventional', X, cov, per_position=per,
+                             extra={'per_position_T_ics_scanner': Xs})
+
+
+def _rlshs(data: MnctData, *, with_scale: bool = True) -> CalibrationResult:
+    """RLSHS §3 per position (§3.3 corrections, §3.4 ``H~_I^R``), then eq. 7 pooled: the
+    corrected tracker points of every position mapped into the ICS with that position's
+    ``H~_I^R`` and one weighted Bursa-Wolf adjustment against the corrected scanner points
+    gives ``H~_S^I`` (pooling weights every common point; a mean of per-position
+    ``H~_S^I`` would weight positions, not points)."""
+    per, scales = [], []
+    all_s, all_i, all_Cs, all_Ci = [], [], [], []
+    for pos in data.positions:
+        ids = sorted(set(pos.scanner) & set(pos.tracker_mnct))
+        if len(ids) < 3:
+            raise DegenerateError(f'position at {pos.station}: {len(ids)} common points (< 3)')
+        nom = np.array([data.mnct_nominal[i] for i in ids])
+        virt = _default_virtuals(nom)
+        ps = np.array([pos.scanner[i][0] for i in ids])
+        Cs = np.array([pos.scanner[i][1] for i in ids])
+        pt = np.array([pos.tracker_mnct[i][0] for i in ids])
+        Ct = np.array([pos.tracker_mnct[i][1] for i in ids])
+        cn = np.eye(3) * data.mnct_sigma ** 2
+        adj_s = distance_constrained_adjustment(ps, Cs, nom, cov_nominal=cn, virtuals=virt)
+        adj_t = distance_constrained_adjustment(pt, Ct, nom, cov_nominal=cn, virtuals=virt)
+        nid, q_t, C_q, q_n = _pairs(pos.tracker_ics, data.ics_nominal)
+        cq = np.eye(3) * data.ics_sigma ** 2
+        vq = [] if len(nid) < 4 else _default_virtuals(q_n)[:1]
+        adj_q = distance_constrained_adjustment(q_t, C_q, q_n, cov_nominal=cq, virtuals=vq)
+        bw_ti = bursa_wolf(q_n, adj_q.points, cov_s=cq, cov_r=C_q, with_scale=with_scale)
+        T_i_t, c_it = invert_covariance(bw_ti.T_r_s_rigid, bw_ti.cov_rigid)
+        p_ics = transform_points(T_i_t, adj_t.points)
+        # D_Pi of eq. 29: the tracker's point covariance (rotated into the ICS); the paper
+        # does not carry the ICS pose uncertainty into the weights
+        R_it = T_i_t[:3, :3]
+        C_ics = R_it @ Ct @ R_it.T
+        all_s.append(adj_s.points)
+        all_i.append(p_ics)
+        # D_S of eq. 31 is diagonal (per-axis scanner variances)
+        all_Cs.append(np.array([np.diag(np.diag(c)) for c in Cs]))
+        all_Ci.append(C_ics)
+        scales.append(bw_ti.scale)
+        per.append((bw_ti.T_r_s_rigid, adj_s.points, adj_t.points))
+    bw = bursa_wolf(np.concatenate(all_s), np.concatenate(all_i), cov_s=np.concatenate(all_Cs),
+                    cov_r=np.concatenate(all_Ci), with_scale=with_scale)
+    return CalibrationResult('rlshs-mnct', bw.T_r_s_rigid, bw.cov_rigid, per_position=per,
+                             extra={'bursa_wolf_scale': bw.scale, 'ics_scales': scales,
+                                    'per_position_T_ics_scanner': []})
+
+
+def _lsmetro_adjustment(data: MnctData, X0, *, init=None):
+    adj = Adjustment()
+    adj.add_pose('X', X0)
+    stations = sorted({p.station for p in data.positions})
+    for k, pos in enumerate(data.positions):
+        _, T_t_i = _conventional_position(pos, pos.scanner, data)
+        adj.add_pose(f'ics{k}', T_t_i if init is None else init[f'ics{k}'])
+    for st in stations:
+        pos = next(p for p in data.positions if p.station == st)
+        ids, pt, _, nom = _pairs(pos.tracker_mnct, data.mnct_nominal)
+        adj.add_pose(f'mnct:{st}', rigid_transform(nom, pt) if init is None
+                     else init[f'mnct:{st}'])
+    cm = np.eye(3) * data.mnct_sigma ** 2
+    ci = np.eye(3) * data.ics_sigma ** 2
+    for i, x in data.mnct_nominal.items():
+        adj.add_point(f'm{i}', x)
+        adj.point_prior(f'm{i}', x, cm, tag=('cmm', i))
+    for j, x in data.ics_nominal.items():
+        adj.add_point(f'q{j}', x)
+        adj.point_prior(f'q{j}', x, ci, tag=('ics_cmm', j))
+    done = set()
+    for k, pos in enumerate(data.positions):
+        st = pos.station
+        if st not in done:
+            for i, (y, C) in pos.tracker_mnct.items():
+                adj.point_obs(y, C, [(f'mnct:{st}', 1)], f'm{i}', tag=('tracker', st, i))
+            done.add(st)
+        for j, (y, C) in pos.tracker_ics.items():
+            if j in data.ics_nominal:
+                adj.point_obs(y, C, [(f'ics{k}', 1)], f'q{j}', tag=('ics', k, j))
+        for i, (y, C) in pos.scanner.items():
+            adj.point_obs(y, C, [('X', -1), (f'ics{k}', -1), (f'mnct:{st}', 1)], f'm{i}',
+                          tag=('scanner', k, i))
+    return adj
+
+
+def _lsmetro(data: MnctData) -> CalibrationResult:
+    conv = _conventional(data)
+    adj = _lsmetro_adjustment(data, conv.T_ics_scanner)
+    res = adj.solve()
+    per = []
+    for k, pos in enumerate(data.positions):
+        ids = sorted(set(pos.scanner) & set(pos.tracker_mnct))
+        per.append((res.poses[f'ics{k}'], np.array([pos.scanner[i][0] for i in ids]),
+                    np.array([pos.tracker_mnct[i][0] for i in ids])))
+    out = CalibrationResult('lsmetro', res.poses['X'], res.block('X'), per_position=per,
+                            extra={'adjustment': res, 'model': adj})
+    out.residuals = {'chi2': res.chi2, 'dof': res.dof,
+                     'variance_factor': res.variance_factor, 'condition': res.condition}
+    return out
+
+
+def pose_errors(T_est, T_true) -> tuple[float, float]:
+    """(rotation error deg, translation error m) of ``T_est`` against ``T_true``."""
+    d = boxminus(T_est, T_true)
+    return float(np.degrees(np.linalg.norm(d[3:]))), float(np.linalg.norm(d[:3]))
+
+
+def mnct_truth_values(data: MnctData, truth: dict) -> dict:
+    """True values of the ``lsmetro`` adjustment's unknowns from a truth dict (sim only)."""
+    X = np.asarray(truth['calibration']['T_ics_scanner'], float)
+    frames = {k[len('T_world_'):]: np.asarray(v, float) for k, v in truth['frames'].items()}
+    art = next(a for a in truth['artifacts'].values() if 'T_world_artifact' in a and
+               any(int(t['id']) in data.mnct_nominal for t in truth['targets']))
+    mn_art = None
+    for name, a in truth['artifacts'].items():
+        if name.startswith('mnct'):
+            mn_art = a
+    art = mn_art or art
+    T_w_m = np.asarray(art['T_world_artifact'], float)
+    tgt = {int(t['id']): np.asarray(t['xyz'], float) for t in truth['targets']}
+    poses, points = {'X': X}, {}
+    T_m_w = invert(T_w_m)
+    for i in data.mnct_nominal:
+        points[f'm{i}'] = transform_points(T_m_w, tgt[i][None])[0]
+    for j, x in truth['calibration']['ics_nests'].items():
+        points[f'q{int(j)}'] = np.asarray(x, float)
+    for st in {p.station for p in data.positions}:
+        poses[f'mnct:{st}'] = invert(frames[st]) @ T_w_m
+    scans = truth.get('scans', [])
+    for k, pos in enumerate(data.positions):
+        T_w_s = np.asarray(scans[pos.scan_index]['T_world_scanner'], float) \
+            if hasattr(pos, 'scan_index') else None
+        if T_w_s is None:
+            # the true ICS pose from the true scanner-to-MNCT geometry at this position
+            T_w_s = _true_scanner_pose(pos, truth, data, T_w_m)
+        poses[f'ics{k}'] = invert(frames[pos.station]) @ T_w_s @ invert(X)
+    return {'poses': poses, 'points': points}
+
+
+def _true_scanner_pose(pos, truth, data, T_w_m):
+    """The true scanner pose of a position: the truth scan whose true sphere centres best
+    match this position's measured ones."""
+    tgt = {int(t['id']): np.asarray(t['xyz'], float) for t in truth['targets']}
+    ids = sorted(pos.scanner)
+    meas = np.array([pos.scanner[i][0] for i in ids])
+    world = np.array([tgt[i] for i in ids])
+    best, err = None, np.inf
+    for s in truth.get('scans', []):
+        T = np.asarray(s['T_world_scanner'], float)
+        e = np.abs(transform_points(invert(T), world) - meas).max()
+        if e < err:
+            best, err = T, e
+    return best
+
+
+def paper_error(result: CalibrationResult) -> dict:
+    """RLSHS §5.2 measure: per position, the mean distance between the tracker's common
+    points and the scanner's mapped with ``T_tracker_ics T_ics_scanner`` (the method's own
+    point sets and ICS poses); mean over positions and the largest position mean (m)."""
+    per = []
+    for T_t_i, ps, pt in result.per_position:
+        d = np.linalg.norm(transform_points(T_t_i @ result.T_ics_scanner, ps) - pt, axis=1)
+        per.append(float(np.mean(d)))
+    return {'mean': float(np.mean(per)), 'max': float(np.max(per)), 'per_position': per}
+
+
+def calibrate_mnct(data: MnctData, method: str, *, truth: dict | None = None,
+                   max_condition: float = 1e6) -> CalibrationResult:
+    """One method on an MNCT run; with ``truth`` the report gains the errors against it
+    and ``crlb_ratio`` (``sqrt(e^T CRLB^-1 e / 6)``, CRLB from the ``lsmetro`` model's
+    information at the true values)."""
+    if method not in ('rlshs-mnct', 'conventional', 'lsmetro'):
+        raise InputError('method', "'rlshs-mnct', 'conventional' or 'lsmetro' for an MNCT run",
+                         method)
+    for pos in data.positions:
+        ps = np.array([v[0] for v in pos.scanner.values()])
+        if len(ps) < 3:
+            raise DegenerateError(f'position at {pos.station}: {len(ps)} sphere centres (< 3)')
+        sv = np.linalg.svd(ps - ps.mean(0), compute_uv=False)
+        cond = (sv[0] / max(sv[1], 1e-300)) ** 2
+        if cond > max_condition:
+            raise DegenerateError(f'position at {pos.station}: sphere centres collinear '
+                                  f'(condition {cond:.3g} > {max_condition:.3g})')
+    fn = {'conventional': _conventional, 'rlshs-mnct': _rlshs, 'lsmetro': _lsmetro}[method]
+    res = fn(data)
+    ev = np.linalg.eigvalsh(res.cov)
+    pe = paper_error(res)
+    rep: dict[str, Any] = {
+        'method': method,
+        'calibration_error_mm': {'mean': pe['mean'] * 1e3, 'max': pe['max'] * 1e3,
+                                 'per_position': [x * 1e3 for x in pe['per_position']]},
+        'n_positions': len(data.positions),
+        'sigma_translation_mm': float(np.sqrt(np.trace(res.cov[:3, :3]))) * 1e3,
+        'sigma_rotation_deg': float(np.degrees(np.sqrt(np.trace(res.cov[3:, 3:])))),
+        'covariance_condition': float(ev[-1] / max(ev[0], 1e-300)),
+    }
+    if truth is not None:
+        X_true = np.asarray(truth['calibration']['T_ics_scanner'], float)
+        rot, tr = pose_errors(res.T_ics_scanner, X_true)
+        rep['rotation_error_deg'] = rot
+        rep['translation_error_mm'] = tr * 1e3
+        crlb = mnct_crlb(data, truth)
+        e = boxminus(res.T_ics_scanner, X_true)
+        rep['crlb_ratio'] = float(np.sqrt(e @ np.linalg.solve(crlb, e) / 6.0))
+        rep['crlb_sigma_translation_mm'] = float(np.sqrt(np.trace(crlb[:3, :3]))) * 1e3
+        rep['mahalanobis_sq'] = float(e @ np.linalg.solve(crlb, e))
+        rep['error_vector'] = e.tolist()
+    res.report = rep
+    return res
+
+
+def mnct_crlb(data: MnctData, truth: dict) -> np.ndarray:
+    """6x6 CRLB of ``T_ics_scanner`` for this run (the ``lsmetro`` model at the truth)."""
+    tv = mnct_truth_values(data, truth)
+    adj = _lsmetro_adjustment(data, tv['poses']['X'], init=tv['poses'])
+    H = adj.information(tv['poses'], tv['points'])
+    idx, _ = adj._index()
+    i, n = idx['X']
+    return np.linalg.inv(H)[i:i + n, i:i + n]
+
+
+def calibrate(method: str, data, *, truth: dict | None = None) -> CalibrationResult:
+    """Dispatch ``method`` on a calibration run (:class:`MnctData` or :class:`IgpsData`)."""
+    if method not in METHODS:
+        raise InputError('method', f'one of {METHODS}', method)
+    if isinstance(data, MnctData):
+        if method.startswith('igps'):
+            raise InputError('method', 'an MNCT method for an MNCT run (rlshs-mnct, '
+                             'conventional, lsmetro)', method)
+        return calibrate_mnct(data, method, truth=truth)
+    return calibrate_igps(data, method, truth=truth)
+
+
+def calibrate_igps(data, method, *, truth=None):  # replaced below when iGPS lands
+    raise InputError('data', 'an MNCT run (the igps-cal methods need an iGPS run)',
+                     type(data).__name__)
+
