@@ -3,11 +3,11 @@ version: 1
 provenance:
   method: lsmetro simulate (ground truth)
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T19:12:02+00:00'
+  time_utc: '2026-12-14T19:36:41+00:00'
   inputs: {}
   scenario: chen-lengths
   seed: 0
-  bag_mcap_sha256: {chen-lengths.mcap: ddd6a61dd091ab2b7895c38cf32c161876bc522047924ca1af164578e2191d37}
+  bag_mcap_sha256: {chen-lengths.mcap: b8b239e2485163490db5b4c63fe580113261f72d463748612a2b64ae3b010c41}
 scenario: chen-lengths
 seed: 0
 world_frame: world
@@ -529,6 +529,7 @@ field:
   - [0.0, 1.0, 0.0, 0.0]
   - [0.0, 0.0, 1.0, 0.0]
   - [0.0, 0.0, 0.0, 1.0]
+gross_errors: []
 scans:
 - scan_id: 0
   stamp_ns: 314000000000

@@ -37,8 +37,8 @@ residuals: {}
 provenance:
   method: truth
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T19:12:28+00:00'
+  time_utc: '2026-12-14T19:36:55+00:00'
   inputs: {}
   scenario: igps-cal
   seed: 0
-  bag_mcap_sha256: {igps-cal.mcap: 36d64c2b486868f1b7408ee6fe2eb1b1967cfaa679723fe0fc78532f294f67e4}
+  bag_mcap_sha256: {igps-cal.mcap: afcdb290539238e9fdd06307012929b724cf0ba17d64d966e021fa86a0cdea9b}

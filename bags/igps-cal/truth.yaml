@@ -3,11 +3,11 @@ version: 1
 provenance:
   method: lsmetro simulate (ground truth)
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T19:12:28+00:00'
+  time_utc: '2026-12-14T19:36:55+00:00'
   inputs: {}
   scenario: igps-cal
   seed: 0
-  bag_mcap_sha256: {igps-cal.mcap: 36d64c2b486868f1b7408ee6fe2eb1b1967cfaa679723fe0fc78532f294f67e4}
+  bag_mcap_sha256: {igps-cal.mcap: afcdb290539238e9fdd06307012929b724cf0ba17d64d966e021fa86a0cdea9b}
 scenario: igps-cal
 seed: 0
 world_frame: world
@@ -158,6 +158,7 @@ field:
   - [-0.2588190411604813, 0.96592578320966, -0.00029199927107093, -4.4]
   - [0.0001745329243133368, 0.00034906583799351997, 0.9999999238456468, -1.5]
   - [0.0, 0.0, 0.0, 1.0]
+gross_errors: []
 scans:
 - scan_id: 0
   stamp_ns: 70000000000

@@ -20,8 +20,8 @@ residuals: {}
 provenance:
   method: truth
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T19:12:35+00:00'
+  time_utc: '2026-12-14T19:37:06+00:00'
   inputs: {}
   scenario: rlshs-field
   seed: 0
-  bag_mcap_sha256: {rlshs-field.mcap: c7751cbdfaaef0d4c1493c0fb23cb15ceb68c06881df5a99aaf847201d18ce93}
+  bag_mcap_sha256: {rlshs-field.mcap: 7f3c60d8f3c6af5b5faf592420861e154ed0afed51c21c009b70f3fab693a612}

@@ -20,8 +20,8 @@ residuals: {}
 provenance:
   method: truth
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T19:12:46+00:00'
+  time_utc: '2026-12-14T19:37:21+00:00'
   inputs: {}
   scenario: rlshs-inspection
   seed: 0
-  bag_mcap_sha256: {rlshs-inspection.mcap: 62527a848a1f71ab953a9a3ee85700c4f9c506b60a068703910867e3ae92cbf7}
+  bag_mcap_sha256: {rlshs-inspection.mcap: 000128305dc03eab7a4d089a16d01a521ebf2905689a41734cb42fd21c7d4127}

@@ -3,11 +3,11 @@ version: 1
 provenance:
   method: lsmetro simulate (ground truth)
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T19:12:46+00:00'
+  time_utc: '2026-12-14T19:37:21+00:00'
   inputs: {}
   scenario: rlshs-inspection
   seed: 0
-  bag_mcap_sha256: {rlshs-inspection.mcap: 62527a848a1f71ab953a9a3ee85700c4f9c506b60a068703910867e3ae92cbf7}
+  bag_mcap_sha256: {rlshs-inspection.mcap: 000128305dc03eab7a4d089a16d01a521ebf2905689a41734cb42fd21c7d4127}
 scenario: rlshs-inspection
 seed: 0
 world_frame: world
@@ -329,6 +329,7 @@ field:
   - [0.9702957209557549, 0.2419219165919147, 1.294011999542719e-05, -2.9]
   - [-0.00010471975492826305, 0.0003665191327030068, 0.9999999273487467, 0.21]
   - [0.0, 0.0, 0.0, 1.0]
+gross_errors: []
 scans:
 - scan_id: 0
   stamp_ns: 29000000000

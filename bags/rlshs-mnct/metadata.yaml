@@ -3,15 +3,15 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 479000000000
+    nanoseconds: 491000000000
   files:
   - duration:
-      nanoseconds: 479000000000
-    message_count: 9206
+      nanoseconds: 491000000000
+    message_count: 9479
     path: rlshs-mnct.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 9206
+  message_count: 9479
   relative_file_paths:
   - rlshs-mnct.mcap
   ros_distro: rosbags
@@ -19,7 +19,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 2381
+  - message_count: 2445
     topic_metadata:
       name: /agv/odom
       offered_qos_profiles: []
@@ -27,7 +27,7 @@ rosbag2_bagfile_information:
       type: nav_msgs/msg/Odometry
       type_description_hash: 
         RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 480
+  - message_count: 492
     topic_metadata:
       name: /clock
       offered_qos_profiles: []
@@ -35,7 +35,7 @@ rosbag2_bagfile_information:
       type: rosgraph_msgs/msg/Clock
       type_description_hash: 
         RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-  - message_count: 72
+  - message_count: 74
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles: []
@@ -43,7 +43,7 @@ rosbag2_bagfile_information:
       type: diagnostic_msgs/msg/DiagnosticArray
       type_description_hash: 
         RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-  - message_count: 4761
+  - message_count: 4890
     topic_metadata:
       name: /robot/flange_pose
       offered_qos_profiles: []
@@ -51,7 +51,7 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseWithCovarianceStamped
       type_description_hash: 
         RIHS01_26432f9803e43727d3c8f668d1fdb3c630f548af631e2f4e31382371bfea3b6e
-  - message_count: 957
+  - message_count: 978
     topic_metadata:
       name: /robot/moving
       offered_qos_profiles: []
@@ -83,7 +83,7 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseWithCovarianceStamped
       type_description_hash: 
         RIHS01_26432f9803e43727d3c8f668d1fdb3c630f548af631e2f4e31382371bfea3b6e
-  - message_count: 78
+  - message_count: 87
     topic_metadata:
       name: /tracker/ics_pose
       offered_qos_profiles: []
@@ -91,7 +91,7 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseWithCovarianceStamped
       type_description_hash: 
         RIHS01_26432f9803e43727d3c8f668d1fdb3c630f548af631e2f4e31382371bfea3b6e
-  - message_count: 432
+  - message_count: 468
     topic_metadata:
       name: /tracker/measurements
       offered_qos_profiles: []

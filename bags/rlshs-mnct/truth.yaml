@@ -3,15 +3,15 @@ version: 1
 provenance:
   method: lsmetro simulate (ground truth)
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T19:12:59+00:00'
+  time_utc: '2026-12-14T19:37:36+00:00'
   inputs: {}
   scenario: rlshs-mnct
   seed: 0
-  bag_mcap_sha256: {rlshs-mnct.mcap: d54d2b659fc37923ff4436dd288d9aa9e435d5a2e9679ddef831e2a5089ec7ea}
+  bag_mcap_sha256: {rlshs-mnct.mcap: 6331583132c43c041b19d6bf8dfbc73b805e8e7dbc79594da3a400a025ef50f3}
 scenario: rlshs-mnct
 seed: 0
 world_frame: world
-duration_ns: 478100000000
+duration_ns: 491000000000
 frames:
   T_world_tracker_1:
   - [1.0, 0.0, 0.0, 0.0]
@@ -159,9 +159,10 @@ field:
   - [-0.8480480832399152, -0.5299191802826342, -0.00033298902001894284, 1.7]
   - [-0.00017453292431333684, -0.00034906583799351997, 0.999999923845647, -0.1]
   - [0.0, 0.0, 0.0, 1.0]
+gross_errors: []
 scans:
 - scan_id: 0
-  stamp_ns: 26850000000
+  stamp_ns: 29000000000
   viewpoint: position1/vp1
   station: position1
   T_world_scanner:
@@ -170,7 +171,7 @@ scans:
   - [0.00013013226845269834, 8.29872489333815e-07, 0.9999999915324517, -0.19709192094302036]
   - [0.0, 0.0, 0.0, 1.0]
 - scan_id: 1
-  stamp_ns: 28350000000
+  stamp_ns: 30500000000
   viewpoint: position1/vp1
   station: position1
   T_world_scanner:
@@ -179,7 +180,7 @@ scans:
   - [0.00013013226845269834, 8.29872489333815e-07, 0.9999999915324517, -0.19709192094302036]
   - [0.0, 0.0, 0.0, 1.0]
 - scan_id: 2
-  stamp_ns: 29850000000
+  stamp_ns: 32000000000
   viewpoint: position1/vp1
   station: position1
   T_world_scanner:
@@ -188,7 +189,7 @@ scans:
   - [0.00013013226845269834, 8.29872489333815e-07, 0.9999999915324517, -0.19709192094302036]
   - [0.0, 0.0, 0.0, 1.0]
 - scan_id: 3
-  stamp_ns: 31350000000
+  stamp_ns: 33500000000
   viewpoint: position1/vp1
   station: position1
   T_world_scanner:
@@ -197,7 +198,7 @@ scans:
   - [0.00013013226845269834, 8.29872489333815e-07, 0.9999999915324517, -0.19709192094302036]
   - [0.0, 0.0, 0.0, 1.0]
 - scan_id: 4
-  stamp_ns: 32850000000
+  stamp_ns: 35000000000
   viewpoint: position1/vp1
   station: position1
   T_world_scanner:
@@ -206,7 +207,7 @@ scans:
   - [0.00013013226845269834, 8.29872489333815e-07, 0.9999999915324517, -0.19709192094302036]
   - [0.0, 0.0, 0.0, 1.0]
 - scan_id: 5
-  stamp_ns: 198550000000
+  stamp_ns: 205000000000
   viewpoint: position2/vp1
   station: position2
   T_world_scanner:
@@ -215,7 +216,7 @@ scans:
   - [0.17076191505256144, 0.09877109908705643, 0.9803492430520445, -0.19705088102796497]
   - [0.0, 0.0, 0.0, 1.0]
 - scan_id: 6
-  stamp_ns: 200050000000
+  stamp_ns: 206500000000
   viewpoint: position2/vp1
   station: position2
   T_world_scanner:
@@ -224,7 +225,7 @@ scans:
   - [0.17076191505256144, 0.09877109908705643, 0.9803492430520445, -0.19705088102796497]
   - [0.0, 0.0, 0.0, 1.0]
 - scan_id: 7
-  stamp_ns: 201550000000
+  stamp_ns: 208000000000
   viewpoint: position2/vp1
   station: position2
   T_world_scanner:
@@ -233,7 +234,7 @@ scans:
   - [0.17076191505256144, 0.09877109908705643, 0.9803492430520445, -0.19705088102796497]
   - [0.0, 0.0, 0.0, 1.0]
 - scan_id: 8
-  stamp_ns: 203050000000
+  stamp_ns: 209500000000
   viewpoint: position2/vp1
   station: position2
   T_world_scanner:
@@ -242,7 +243,7 @@ scans:
   - [0.17076191505256144, 0.09877109908705643, 0.9803492430520445, -0.19705088102796497]
   - [0.0, 0.0, 0.0, 1.0]
 - scan_id: 9
-  stamp_ns: 204550000000
+  stamp_ns: 211000000000
   viewpoint: position2/vp1
   station: position2
   T_world_scanner:
@@ -251,7 +252,7 @@ scans:
   - [0.17076191505256144, 0.09877109908705643, 0.9803492430520445, -0.19705088102796497]
   - [0.0, 0.0, 0.0, 1.0]
 - scan_id: 10
-  stamp_ns: 370250000000
+  stamp_ns: 381000000000
   viewpoint: position3/vp1
   station: position3
   T_world_scanner:
@@ -260,7 +261,7 @@ scans:
   - [-0.19025809185548678, -0.029448841920409793, 0.9812923235168284, -0.19716931859845502]
   - [0.0, 0.0, 0.0, 1.0]
 - scan_id: 11
-  stamp_ns: 371750000000
+  stamp_ns: 382500000000
   viewpoint: position3/vp1
   station: position3
   T_world_scanner:
@@ -269,7 +270,7 @@ scans:
   - [-0.19025809185548678, -0.029448841920409793, 0.9812923235168284, -0.19716931859845502]
   - [0.0, 0.0, 0.0, 1.0]
 - scan_id: 12
-  stamp_ns: 373250000000
+  stamp_ns: 384000000000
   viewpoint: position3/vp1
   station: position3
   T_world_scanner:
@@ -278,7 +279,7 @@ scans:
   - [-0.19025809185548678, -0.029448841920409793, 0.9812923235168284, -0.19716931859845502]
   - [0.0, 0.0, 0.0, 1.0]
 - scan_id: 13
-  stamp_ns: 374750000000
+  stamp_ns: 385500000000
   viewpoint: position3/vp1
   station: position3
   T_world_scanner:
@@ -287,7 +288,7 @@ scans:
   - [-0.19025809185548678, -0.029448841920409793, 0.9812923235168284, -0.19716931859845502]
   - [0.0, 0.0, 0.0, 1.0]
 - scan_id: 14
-  stamp_ns: 376250000000
+  stamp_ns: 387000000000
   viewpoint: position3/vp1
   station: position3
   T_world_scanner:
@@ -300,7 +301,7 @@ dwells:
   station: position1
   t_move0_ns: 2000000000
   t_settled_ns: 26000000000
-  t_leave_ns: 133700000000
+  t_leave_ns: 138000000000
   T_world_scanner:
   - [-0.5002528517331053, -0.8658793680420719, 6.581760841989401e-05, 4.429795659175058]
   - [0.8658793607648173, -0.500252856062185, -0.00011226370029033963, -1.4298280147336655]
@@ -313,9 +314,9 @@ dwells:
   - [0.0, 0.0, 0.0, 1.0]
 - viewpoint: position2/vp1
   station: position2
-  t_move0_ns: 133700000000
-  t_settled_ns: 197700000000
-  t_leave_ns: 305400000000
+  t_move0_ns: 138000000000
+  t_settled_ns: 202000000000
+  t_leave_ns: 314000000000
   T_world_scanner:
   - [-0.47816387327144055, -0.8616410495296802, 0.1701000060653895, 4.429953108375087]
   - [0.8615101152427848, -0.4978141940026688, -0.09990670439884294, -1.430143875450202]
@@ -328,9 +329,9 @@ dwells:
   - [0.0, 0.0, 0.0, 1.0]
 - viewpoint: position3/vp1
   station: position3
-  t_move0_ns: 305400000000
-  t_settled_ns: 369400000000
-  t_leave_ns: 477100000000
+  t_move0_ns: 314000000000
+  t_settled_ns: 378000000000
+  t_leave_ns: 490000000000
   T_world_scanner:
   - [-0.48601089040769796, -0.8656461780072021, -0.12020860579275983, 4.429907910892437]
   - [0.8529919535896135, -0.49978941586539144, 0.1503837321664315, -1.4300009384136774]

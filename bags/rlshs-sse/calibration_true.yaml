@@ -20,8 +20,8 @@ residuals: {}
 provenance:
   method: truth
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T19:13:21+00:00'
+  time_utc: '2026-12-14T19:37:48+00:00'
   inputs: {}
   scenario: rlshs-sse
   seed: 0
-  bag_mcap_sha256: {rlshs-sse.mcap: ab1f518477d558ea283583bcfc1c6a89af6e062d7ac1de255962b6ac093ff3b9}
+  bag_mcap_sha256: {rlshs-sse.mcap: a3c48d553ec09297fac5ed10622623fb9292687cc7a2deeb08228d0f7732b43a}

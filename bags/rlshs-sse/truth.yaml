@@ -3,11 +3,11 @@ version: 1
 provenance:
   method: lsmetro simulate (ground truth)
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T19:13:21+00:00'
+  time_utc: '2026-12-14T19:37:48+00:00'
   inputs: {}
   scenario: rlshs-sse
   seed: 0
-  bag_mcap_sha256: {rlshs-sse.mcap: ab1f518477d558ea283583bcfc1c6a89af6e062d7ac1de255962b6ac093ff3b9}
+  bag_mcap_sha256: {rlshs-sse.mcap: a3c48d553ec09297fac5ed10622623fb9292687cc7a2deeb08228d0f7732b43a}
 scenario: rlshs-sse
 seed: 0
 world_frame: world
@@ -337,6 +337,7 @@ field:
   - [0.9702957209557549, 0.2419219165919147, 1.294011999542719e-05, -2.9]
   - [-0.00010471975492826305, 0.0003665191327030068, 0.9999999273487467, 0.21]
   - [0.0, 0.0, 0.0, 1.0]
+gross_errors: []
 scans:
 - scan_id: 0
   stamp_ns: 29000000000
