@@ -8,12 +8,14 @@ from lsmetro_ros.verify import common as cm
 def test_chen_lengths_and_budget_computed():
     cfg = cm.load_config('chen')
     r1 = chen.run_seed(1, cfg, quick=True)
-    assert set(r1['lsmetro']) == set(chen.LENGTHS) == set(r1['scanner_only'])
+    assert set(r1['lsmetro']) == {'AB', 'AC', 'AD', 'AE'} == set(r1['scanner_only'])  # 3 stations
     rows = {r.metric: r for r in chen.rows_from_runs([r1], cfg)}
     b = rows['Eq. 16 total error budget (gear rim)']
     assert b.paper_value == 0.0963 and 0.09 < b.paper_method < 0.2 and b.lsmetro > 0.09
-    af = rows['Length AF (2211.4268 mm) mean |error|, combined']
-    assert af.paper_method > 0 and af.lsmetro > 0 and af.crlb > 0
+    ad = rows['Length AD (487.4985 mm) mean |error|, combined']
+    assert ad.paper_method > 0 and ad.lsmetro > 0 and ad.crlb > 0
+    assert rows['Length AF (2211.4268 mm) mean |error|, combined'].note.startswith(
+        'not available:')
     assert rows['Ring gauge 500.125 mm error, combined (Chen §4, Fig. 12)'].note.startswith(
         'not available:')
     r3 = chen.run_seed(1, cfg, quick=True, noise_scale=4.0, fits=r1['fits'])
@@ -22,7 +24,7 @@ def test_chen_lengths_and_budget_computed():
     assert r3['scanner_only'] == r1['scanner_only']
     # seed 2's tracker survey (its scans replaced by seed 1's to keep the test fast)
     r2 = chen.run_seed(2, cfg, quick=True, fits=r1['fits'])
-    assert r2['lsmetro']['AF'] != r1['lsmetro']['AF']
+    assert r2['lsmetro']['AD'] != r1['lsmetro']['AD']
 
 
 def test_igps_alignment_rows_computed_and_seed_dependent():

@@ -18,7 +18,7 @@ def test_transfer_passes_and_fails_on_its_criterion(tmp_path, capsys):
 
 
 def test_sse_reports_every_distance_and_fails_a_tight_limit(capsys):
-    rc = main(['verify', 'sse', '--seed', '3', '--grid-spacing', '4e-4', '--quiet',
+    rc = main(['verify', 'sse', '--seed', '3', '--grid-spacing', '8e-4', '--quiet',
                '--mpe', '0.001'])
     text = capsys.readouterr().out
     assert rc == 1 and text.rstrip().endswith('FAIL')

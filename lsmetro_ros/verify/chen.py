@@ -165,6 +165,8 @@ def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 
              fits: dict | None = None, say=None) -> dict[str, Any]:
     """One repetition: lengths by the three ways, transformation errors, predicted sigmas.
 
+    quick : the first 3 of the 7 scanner stations (AB, AC, AD only).
+
     fits : the ball fits of a previous run of the same seed (``out['fits']``): the scans do
     not depend on the tracker noise, so a noise what-if can reuse them.
     """
@@ -173,7 +175,8 @@ def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 
     say = say or (lambda m: None)
     c = cfg.get('lengths', {})
     grid = c.get('grid_spacing_m_quick' if quick else 'grid_spacing_m')
-    cell = Cell('chen-lengths', seed=seed, grid_spacing_m=grid, tracker_noise_scale=noise_scale)
+    scen = cm.reduced_scenario('chen-lengths', stations=3) if quick else 'chen-lengths'
+    cell = Cell(scen, seed=seed, grid_spacing_m=grid, tracker_noise_scale=noise_scale)
     events = cell.events()
     radius = float(c.get('ball_diameter_mm', 38.1)) * 5e-4
     if fits is None:
@@ -214,6 +217,12 @@ def rows_from_runs(runs, cfg: dict) -> list[cm.Row]:
         ls = [abs(r['lsmetro'][n] - ref) * 1e3 for r in runs if n in r['lsmetro']]
         sg = [r['sigma_lsmetro'][n] * 1e3 * np.sqrt(2 / np.pi) for r in runs
               if n in r['sigma_lsmetro']]
+        if not (so or ch or ls):
+            for how in ('scanner only', 'combined'):
+                rows.append(cm.missing(PAPER, f'Length {n} ({std_mm} mm) mean |error|, {how}',
+                                       None, 'both nests not scanned in this run (reduced '
+                                       'plan)'))
+            continue
         rows.append(cm.Row(PAPER, f'Length {n} ({std_mm} mm) mean |error|, scanner only', None,
                            cm.seed_stats(so)['mean'], None, None,
                            note='paper: Fig. 6 / 10(a) (plotted, no numbers in the text); '
@@ -283,6 +292,11 @@ def reproduce(out_dir, *, seeds: int = 5, quick: bool = False, config: str = 'ch
 def lengths_test(*, bag=None, scenario='chen-lengths', seed: int = 1, config: str = 'chen',
                  mpe_limit_mm: float | None = None, progress=None) -> dict[str, Any]:
     """``lsmetro verify lengths``: every combined (lsmetro) length error <= the MPE."""
+    from lsmetro_ros.errors import InputError
+
+    if bag is not None or scenario not in (None, 'chen-lengths'):
+        raise InputError('--bag/--scenario', 'the built-in chen-lengths run in memory (this test '
+                         'simulates its own run)', bag or scenario)
     cfg = cm.load_config(config)
     lim = float(mpe_limit_mm if mpe_limit_mm is not None else
                 cfg.get('lengths', {}).get('mpe_limit_mm', 0.1))

@@ -459,6 +459,11 @@ def reproduce(out_dir, *, seeds: int = 3, quick: bool = False, config: str = 'ig
 def igps_test(*, bag=None, scenario='igps-cal', seed: int = 1, config: str = 'igps',
               mpe_limit_mm: float | None = None, progress=None) -> dict[str, Any]:
     """``lsmetro verify igps``: Experiment I alignment (and the chain floor) within the MPE."""
+    from lsmetro_ros.errors import InputError
+
+    if bag is not None or scenario not in (None, 'igps-cal'):
+        raise InputError('--bag/--scenario', 'the built-in igps-cal run in memory (this test '
+                         'simulates its own run)', bag or scenario)
     cfg = cm.load_config(config)
     lim = float(mpe_limit_mm if mpe_limit_mm is not None else
                 cfg.get('igps', {}).get('mpe_limit_mm', 0.2))
