@@ -156,8 +156,8 @@ def verify_and_report(out_dir, *, field_file, calib_file, inspection_bag=None,
     truth : ``truth.yaml`` path or dict of the inspection run (for the feature errors).
     field_report : the field builder's report (dict or JSON path) for the transfer errors;
         else ``survey_bag`` is rebuilt with the field file's method.
-    sse_bag / sse_seed : the SSE run (bag, else ``rlshs-sse`` with ``sse_seed`` in memory);
-        ``run_sse=False`` skips the SSE.
+    sse_bag / sse_seed : the SSE run (bag, else ``rlshs-sse`` with ``sse_seed`` in memory,
+        scanner grid ``sse_grid_spacing_m`` or the config's); ``run_sse=False`` skips it.
     Returns ``{'out_dir', 'sse', 'transfer', 'features', 'rows'}`` (mm where named).
     """
     from lsmetro_ros.core.verify import chi2_test, transfer_check
@@ -178,10 +178,11 @@ def verify_and_report(out_dir, *, field_file, calib_file, inspection_bag=None,
     sse_res = None
     if run_sse:
         say('verify: SSE (metric tool, 5 placements) with the job\'s field and calibration')
+        grid = sse_grid_spacing_m if sse_grid_spacing_m is not None else \
+            cfg.get('sse', {}).get('grid_spacing_m')
         sse_res = ac.sse_test(bag=sse_bag, scenario=None if sse_bag else 'rlshs-sse',
                               seed=sse_seed, field_file=field_file, calib_file=calib_file,
-                              config=config, pose_mode='dwell',
-                              grid_spacing_m=sse_grid_spacing_m)
+                              config=config, pose_mode='dwell', grid_spacing_m=grid)
         r = sse_res['results']
         for (dist, stat), pv in rlshs.TABLE7.items():
             v = (r['mpe_mm'] if stat == 'mpe' else r['me_mm']) if dist == 'all' else \
