@@ -274,7 +274,7 @@ class _SchurSystem:
             ll = np.arange(sz)
             self.Ninv_diag[cl['members']] = np.transpose(inv4[:, ll, :, ll, :], (1, 0, 2, 3))
         # station-group coupling blocks and Kt = Nsx Nxx^-1 (sparse)
-        kr, kc, kv = [], [], []
+        kr, kc, kv, nv = [], [], [], []
         self.pairs = []
         for c, cl in enumerate(self.classes):
             sel = np.flatnonzero(cls[pair_gcp] == c)
@@ -297,22 +297,23 @@ class _SchurSystem:
             kr.append(np.broadcast_to(rows[:, :, None], Ktg.shape).reshape(-1))
             kc.append(np.broadcast_to(gcols[:, None, :], Ktg.shape).reshape(-1))
             kv.append(Ktg.reshape(-1))
+            nv.append(Nsg.reshape(-1))
         if kr:
             self.Kt = sp.csr_matrix((np.concatenate(kv), (np.concatenate(kr),
                                                          np.concatenate(kc))),
                                     shape=(6 * F, 3 * N))
         else:
             self.Kt = sp.csr_matrix((6 * F, 3 * N))
-        Sred = np.array(Nss, dtype=np.float64)
-        for (_c, kslot, kgp, Nsg, Ktg) in self.pairs:
-            o = np.argsort(kgp, kind='stable')
-            bounds = np.flatnonzero(np.diff(np.concatenate([[-1], kgp[o], [-2]])))
-            for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-                idx = o[a:b]
-                A = Ktg[idx].reshape(-1, Ktg.shape[2])
-                B = Nsg[idx].reshape(-1, Nsg.shape[2])
-                rr = (6 * kslot[idx][:, None] + np.arange(6)).reshape(-1)
-                Sred[np.ix_(rr, rr)] -= A @ B.T
+        if kr:
+            Nsx = sp.csr_matrix((np.concatenate(nv), (np.concatenate(kr), np.concatenate(kc))),
+                                shape=(6 * F, 3 * N))
+            if 18 * F * N <= 5e7:   # the product is dense (6F x 6F): BLAS beats sparse here
+                KtNxs = self.Kt.toarray() @ Nsx.toarray().T
+            else:
+                KtNxs = (self.Kt @ Nsx.T).toarray()
+            Sred = np.array(Nss, dtype=np.float64) - KtNxs
+        else:
+            Sred = np.array(Nss, dtype=np.float64)
         self.Sred = 0.5 * (Sred + Sred.T)
         if F:
             try:
@@ -354,9 +355,10 @@ class _SchurSystem:
         """Qss (6F, 6F) dense, Qxs (3N, 6F) dense, Qxx diagonal blocks (N, 3, 3)."""
         if self.nf:
             Qss = scipy.linalg.cho_solve(self.cho, np.eye(6 * self.nf))
-            Qxs = -np.asarray(self.Kt.T @ Qss)
+            KtT = self.Kt.T.toarray()                 # (3N, 6F), dense like Qxs
+            Qxs = -(KtT @ Qss)
             A = Qxs.reshape(self.ng, 3, 6 * self.nf)
-            B = self.Kt.T.toarray().reshape(self.ng, 3, 6 * self.nf)
+            B = KtT.reshape(self.ng, 3, 6 * self.nf)
             Qxx = self.Ninv_diag - np.einsum('nak,nbk->nab', A, B)
         else:
             Qss = np.zeros((0, 0))
