@@ -28,6 +28,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy
 
+from lsmetro_ros.errors import InputError
 from lsmetro_ros.io.messages import message_class
 from lsmetro_ros.nodes import _common as C
 
@@ -48,8 +49,8 @@ class RecorderNode(Node):
             'depth': 1000, 'discovery_period': 0.5, 'compression': 'zstd',
         })
         if p['timestamp'] not in ('header', 'receive'):
-            raise ValueError(f"recorder: timestamp must be 'header' or 'receive', "
-                             f"got {p['timestamp']!r}")
+            raise InputError('recorder parameter timestamp', "'header' or 'receive'",
+                             repr(p['timestamp']))
         self.wanted = set(p['topics'] or [])
         self.exclude = set(p['exclude'] or [])
         self.use_header = p['timestamp'] == 'header'

@@ -19,6 +19,7 @@ Each event of ``Cell(scenario, seed).events(instrument='scanner')`` is published
 """
 from __future__ import annotations
 
+from lsmetro_ros.errors import InputError
 from lsmetro_ros.nodes import _common as C
 
 
@@ -41,7 +42,8 @@ class ScannerNode(C.SimInstrumentNode):
     def __init__(self, *, cell=None, **kwargs):
         super().__init__('scanner', cell=cell, **kwargs)
         if self.params['decimate'] < 1:
-            raise ValueError(f'scanner: decimate must be >= 1, got {self.params["decimate"]}')
+            raise InputError('scanner parameter decimate', 'an integer >= 1',
+                             self.params['decimate'])
 
     def transform(self, topic: str, payload):
         if topic != '/scanner/points' or self.params['decimate'] == 1:

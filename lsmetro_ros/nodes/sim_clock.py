@@ -19,6 +19,7 @@ import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
+from lsmetro_ros.errors import InputError
 from lsmetro_ros.nodes import _common as C
 
 _NS = 1_000_000_000
@@ -36,9 +37,9 @@ class SimClockNode(Node):
             'rate': 10.0, 'period': 0.01, 'start_time': 0.0, 'end_time': 0.0,
             'autostart': True, 'wall_timer_hz': 100.0,
         })
-        if p['rate'] <= 0 or p['period'] <= 0:
-            raise ValueError(f'sim_clock: rate and period must be > 0, got {p["rate"]}, '
-                             f'{p["period"]}')
+        for name in ('rate', 'period', 'wall_timer_hz'):
+            if p[name] <= 0:
+                raise InputError(f'sim_clock parameter {name}', 'a value > 0', p[name])
         self.rate = float(p['rate'])
         self.period_ns = int(round(p['period'] * _NS))
         self.start_ns = int(round(p['start_time'] * _NS))
