@@ -266,3 +266,16 @@ def test_range_model_and_datum_generators_match_finite_differences():
     for k in range(3):
         np.testing.assert_allclose(boxminus(M @ T[k], T[k]), Gs[k] @ delta, atol=1e-11)
     np.testing.assert_allclose(X @ M[:3, :3].T + M[:3, 3] - X, Gx @ delta, atol=1e-11)
+
+
+def test_a_gcp_seen_by_one_station_is_uncontrolled_not_an_outlier():
+    net = make_network(stations=3, gcps=16, seed=6)
+    o = net.obs
+    only = (o.gcp == 15) & (o.station != 1)
+    keep = ~only
+    obs = nw.TrackerObservations(o.station[keep], o.gcp[keep], o.rae[keep], o.sigma[keep])
+    res = nw.adjust_bundle(obs, nw.Bars.empty(), net.T_world_tracker, net.X_world)
+    m = np.flatnonzero(obs.gcp == 15)
+    assert m.size == 1
+    assert np.all(res.redundancy[m] < 1e-6) and np.all(np.isnan(res.w[m]))
+    assert not any(r['gcp'] == 15 for r in res.removed)

@@ -683,6 +683,9 @@ def _finish(system, T, X, obs, bars, v, vb, w_obs, w_bar, free, it, bar_mode, ch
     vres = np.where(obs.use, v, np.nan)
     with np.errstate(invalid='ignore', divide='ignore'):
         wstd = vres * np.sqrt(wfull) / np.sqrt(np.maximum(red, 1e-12))
+    # an uncontrolled observation (redundancy ~ 0, e.g. a GCP seen by one station only)
+    # cannot be tested: its w is NaN and data snooping leaves it alone
+    wstd = np.where(red > 1e-6, wstd, np.nan)
     omega = float(np.nansum(w_obs * np.where(obs.use, v, 0.0) ** 2))
     n_obs = int(obs.use.sum())
     bar_red = np.zeros(len(bars))
