@@ -44,6 +44,8 @@ def add_arguments(parser) -> None:
     parser.add_argument('--transport', default='default',
                         help="default | builtin | shm | large_data | PATH.xml")
     parser.add_argument('--skip-dds', action='store_true', help='core timings only')
+    parser.add_argument('--no-malloc-tuning', action='store_true',
+                        help='run the DDS processes with LSMETRO_MALLOC_TUNING=0')
     parser.add_argument('--timeout', type=float, default=120.0, help='per DDS run (s)')
 
 
@@ -275,6 +277,10 @@ def _stats(res: dict, n_points: int, warmup: int) -> dict:
         'received': int(recv.size),
         'dropped': (res['published'] - int(recv.size)) if res['published'] is not None
         else None,
+        'drop_reasons': {k[len('dropped_'):]: int(v) for k, v in
+                         res.get('diagnostics', {}).items() if k.startswith('dropped_')},
+        'transform_ms': res.get('diagnostics', {}).get('transform_ms'),
+        'publish_ms': res.get('diagnostics', {}).get('publish_ms'),
     }
 
 
@@ -291,6 +297,8 @@ def run(args) -> dict:
                                       'relay_latency_ms_p99', 'dropped')})
     else:
         env = transport_env(args.transport)
+        if args.no_malloc_tuning:
+            env['LSMETRO_MALLOC_TUNING'] = '0'
         warmup = 2
         with tempfile.TemporaryDirectory(prefix='lsmetro_bench_') as d:
             stats = {}
@@ -306,11 +314,14 @@ def run(args) -> dict:
             'relay_latency_ms_p50': r['p50'], 'relay_latency_ms_p99': r['p99'],
             'dropped': g['dropped'],
             'relay_dropped': r['dropped'],
+            'drop_reasons': g['drop_reasons'],
+            'node_transform_ms_last': g['transform_ms'], 'node_publish_ms_last': g['publish_ms'],
         })
     out.update({'core_vs_numpy': core['core_vs_numpy'], 'core_vs_memcpy': core['core_vs_memcpy'],
                 'core_ms': core['core_ms'], 'core_max_abs_diff_m': core['core_max_abs_diff_m'],
                 'blas_threads': 1, 'load_average_1min': os.getloadavg()[0],
                 'rate_hz': args.rate, 'clouds': args.clouds, 'transport': args.transport,
+                'malloc_tuning': not args.no_malloc_tuning,
                 'uncertainty': args.uncertainty})
     return out
 
@@ -324,8 +335,9 @@ def _pub_main(a) -> int:
 
     from lsmetro_ros.io.messages import pose_to_msg
     from lsmetro_ros.nodes import _common as C
-    from lsmetro_ros.nodes.globalizer import publish_serialized
+    from lsmetro_ros.nodes.globalizer import apply_dds_profile, publish_serialized
 
+    apply_dds_profile()
     rclpy.init()
     node = rclpy.create_node('bench_publisher')
     try:
@@ -376,7 +388,9 @@ def _sub_main(a) -> int:
     from sensor_msgs.msg import PointCloud2
 
     from lsmetro_ros.nodes import _common as C
+    from lsmetro_ros.nodes.globalizer import apply_dds_profile
 
+    apply_dds_profile()
     rclpy.init()
     node = rclpy.create_node('bench_subscriber')
     recv, lat, sizes = [], [], []
@@ -389,6 +403,17 @@ def _sub_main(a) -> int:
         sizes.append(len(raw))
 
     node.create_subscription(PointCloud2, a.topic, on_msg, C.qos_subscriber(10), raw=True)
+    diag = {}
+
+    def on_diag(msg):
+        for st in msg.status:
+            if 'globalizer' in st.name:
+                diag.clear()
+                diag.update({kv.key: kv.value for kv in st.values})
+
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, C.qos_subscriber(10))
     deadline = time.monotonic() + a.timeout
     idle_end, last = deadline, 0
     try:
@@ -398,8 +423,11 @@ def _sub_main(a) -> int:
                 last = len(recv)
                 idle_end = time.monotonic() + 5.0 + 2.0 / a.rate
     finally:
+        end = time.monotonic() + 1.5     # the globalizer's last diagnostics (1 s period)
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.1)
         Path(a.result).write_text(json.dumps({'receive_ns': recv, 'latency_ns': lat,
-                                              'bytes': sizes}))
+                                              'bytes': sizes, 'diagnostics': diag}))
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -90,8 +90,29 @@ def dds_profile_env() -> dict[str, str]:
 
 
 def apply_dds_profile() -> None:
-    """Put :func:`dds_profile_env` into this process' environment (before ``rclpy.init``)."""
+    """Put :func:`dds_profile_env` into this process' environment (before ``rclpy.init``),
+    and :func:`tune_malloc` (unless ``LSMETRO_MALLOC_TUNING=0``)."""
     os.environ.update(dds_profile_env())
+    if os.environ.get('LSMETRO_MALLOC_TUNING', '1') != '0':
+        tune_malloc()
+
+
+def tune_malloc() -> bool:
+    """Keep big buffers on glibc's heap (no ``mmap`` per allocation, no trimming): every
+    30 MB message that rclpy and the RMW allocate per cloud (the received bytes, the
+    ``std::string`` of a serialised publish) then reuses warm pages instead of page-faulting
+    fresh ones. Returns False where glibc's ``mallopt`` is not available."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library('c') or 'libc.so.6')
+        m_trim_threshold, m_mmap_max = -1, -4
+        ok = libc.mallopt(m_mmap_max, 0) == 1
+        ok = libc.mallopt(m_trim_threshold, 1 << 30) == 1 and ok
+        return ok
+    except (OSError, AttributeError):
+        return False
 
 
 def load_extrinsics(calibration_file: str, field_file: str) -> G.Extrinsics:
