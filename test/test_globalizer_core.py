@@ -258,3 +258,33 @@ def test_pose_cdr_parse_and_check_pose_rotation():
     for bad in (b'', b'\x00\x01\x00\x00' + b'\x01' * 20, raw[:40]):
         with pytest.raises(G.CloudRejected, match='pose_malformed'):
             G.parse_pose_cdr(bad)
+
+
+def test_globalizer_pipeline_waits_for_pose_and_counts_lost_clouds():
+    T_ws = _T(3)
+    ext = G.Extrinsics(np.eye(4), np.eye(6) * 1e-12, {'tracker_1': (T_ws, np.eye(6) * 1e-12)})
+    outs, drops = [], []
+    core = G.Globalizer(ext, G.GlobalizerConfig(max_pose_gap_ns=50_000_000),
+                        emit=lambda gc: outs.append((gc.stamp_ns, bytes(gc.message))),
+                        on_drop=lambda r, d: drops.append(r))
+    a = _cloud(100, extra=False)
+    T = np.eye(4)
+    q = q_xyzw_from_R(T[:3, :3])
+    core.add_pose(0, 'tracker_1', T[:3, 3], q, np.eye(6) * 1e-10)
+    core.set_exposure(20_000_000, 10_000_000, t_arrival=0.0)     # announced, then arrives
+    core.add_cloud(_cdr(a, stamp_ns=20_000_000), t_arrival=0.0)
+    core.set_exposure(30_000_000, 10_000_000, t_arrival=0.0)     # announced, never arrives
+    assert not outs and len(core.pending) == 1           # waits: no pose after 25 ms yet
+    core.add_pose(24_000_000, 'tracker_1', T[:3, 3], q, np.eye(6) * 1e-10)
+    assert not outs
+    core.add_pose(26_000_000, 'tracker_1', T[:3, 3], q, np.eye(6) * 1e-10)
+    assert [s for s, _ in outs] == [20_000_000]
+    h, = [G.parse_pointcloud2_cdr(m) for _, m in outs]
+    assert h.frame_id == 'world' and h.n_points == 100
+    core.expire(0.5, 1.0)
+    assert 'lost' not in drops
+    core.expire(2.5, 1.0)
+    assert drops == ['lost'] and core.counters['dropped_lost'] == 1
+    core.add_cloud(_cdr(a, stamp_ns=40_000_000), t_arrival=3.0)   # no pose after it: waits
+    core.flush()
+    assert drops == ['lost', 'no_pose'] and core.counters['published'] == 1

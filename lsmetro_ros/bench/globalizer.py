@@ -344,6 +344,9 @@ def _pub_main(a) -> int:
         cloud_pub = node.create_publisher(PointCloud2, '/scanner/points', C.qos_subscriber(10))
         pose_pub = node.create_publisher(PoseWithCovarianceStamped, '/tracker/ics_pose',
                                          C.qos_subscriber(1000))
+        from std_msgs.msg import String
+
+        info_pub = node.create_publisher(String, '/scanner/info', C.qos_subscriber(100))
         msg = cloud_cdr(make_cloud(a.points), stamp_ns=0)
         t_end = time.monotonic() + a.timeout
         # wait for the whole chain: the middle node and the final subscriber
@@ -368,6 +371,8 @@ def _pub_main(a) -> int:
             stamp = time.time_ns()
             pose_pub.publish(pose_to_msg(T, cov, frame_id='tracker_1', stamp_ns=stamp))
             struct.pack_into('<iI', msg, 4, stamp // NS, stamp % NS)
+            info_pub.publish(String(data=json.dumps({'scan_id': n_pub, 'stamp_ns': stamp,
+                                                     'exposure_ns': 0})))
             publish_serialized(cloud_pub, msg)
             n_pub += 1
             t_next += period

@@ -69,6 +69,7 @@ REASONS = {
     'pose_gap': 'the bracketing poses are further apart than max_pose_gap',
     'unstable': 'the pose moved more than the stability threshold over the exposure',
     'queue_full': 'too many clouds waiting for their pose',
+    'lost': 'a scan announced on /scanner/info whose cloud never arrived (lost in transport)',
     # poses
     'pose_malformed': 'the serialised message cannot be parsed as a pose',
     'pose_unknown_frame': 'the pose is in a frame the field file does not hold',
@@ -827,10 +828,12 @@ class Globalizer:
                                 keep_ns=config.pose_history_ns)
         self.pending: deque = deque()        # (t_arrival, header, raw)
         self.exposures: dict[int, int] = {}  # cloud stamp -> exposure (from /scanner/info)
+        self.announced: dict[int, float] = {}   # announced cloud stamps not yet seen
         self.counters: dict[str, int] = {'published': 0}
         self.transformers: dict = {}
         self.buffers = OutputBuffers()
         self.last_process_s = 0.0
+        self._seen: deque = deque(maxlen=64)     # stamps of the clouds received lately
 
     def drop(self, reason: str, detail: str = '') -> None:
         key = f'dropped_{reason}'
@@ -838,11 +841,18 @@ class Globalizer:
         if self.on_drop is not None:
             self.on_drop(reason, detail)
 
-    def set_exposure(self, stamp_ns: int, exposure_ns: int) -> None:
-        """The exposure of the cloud stamped ``stamp_ns`` (overrides the config's)."""
-        self.exposures[int(stamp_ns)] = int(exposure_ns)
+    def set_exposure(self, stamp_ns: int, exposure_ns: int, *, t_arrival: float = 0.0) -> None:
+        """A scan announced (``/scanner/info``): its exposure (overrides the config's), and a
+        cloud to expect: one that never arrives is counted ``lost`` (:meth:`expire`)."""
+        stamp_ns = int(stamp_ns)
+        self.exposures[stamp_ns] = int(exposure_ns)
         while len(self.exposures) > 256:
             self.exposures.pop(next(iter(self.exposures)))
+        if stamp_ns not in self._seen:
+            self.announced[stamp_ns] = t_arrival
+        while len(self.announced) > 256:
+            self.announced.pop(next(iter(self.announced)))
+            self.drop('lost', 'more than 256 announced clouds missing')
 
     def add_pose(self, stamp_ns: int, frame: str, position, q_xyzw, covariance) -> bool:
         """Validate and buffer one pose of ``ics`` in ``frame``; process waiting clouds.
@@ -861,6 +871,8 @@ class Globalizer:
         """Validate one serialised cloud and queue it; process. False if it was dropped."""
         try:
             h = parse_pointcloud2_cdr(raw)
+            self._seen.append(h.stamp_ns)
+            self.announced.pop(h.stamp_ns, None)
             check_cloud(h, frame_id=self.cfg.scanner_frame)
         except CloudRejected as e:
             self.drop(e.reason, e.detail)
@@ -873,16 +885,25 @@ class Globalizer:
         return True
 
     def expire(self, now: float, max_wait: float) -> None:
-        """Drop (``no_pose``) the clouds that arrived more than ``max_wait`` before ``now``."""
+        """Drop (``no_pose``) the clouds that arrived more than ``max_wait`` before ``now``;
+        count (``lost``) the announced clouds not received within ``2 max_wait``."""
         while self.pending and now - self.pending[0][0] > max_wait:
             _, h, _ = self.pending.popleft()
             self.drop('no_pose', f'no pose after stamp {h.stamp_ns} ns within {max_wait} s')
+        for stamp, t in list(self.announced.items()):
+            if now - t > 2 * max_wait:
+                del self.announced[stamp]
+                self.drop('lost', f'cloud of stamp {stamp} ns announced, never received')
 
     def flush(self) -> None:
-        """Drop (``no_pose``) every cloud still waiting for its pose."""
+        """Drop (``no_pose``) every cloud still waiting for its pose, count (``lost``) every
+        announced cloud not received."""
         while self.pending:
             _, h, _ = self.pending.popleft()
             self.drop('no_pose', f'no pose after stamp {h.stamp_ns} ns')
+        for stamp in list(self.announced):
+            del self.announced[stamp]
+            self.drop('lost', f'cloud of stamp {stamp} ns announced, never received')
 
     def _exposure_ns(self, stamp_ns: int) -> int:
         return self.exposures.get(stamp_ns, self.cfg.exposure_ns)

@@ -255,7 +255,8 @@ class GlobalizerNode(Node):
 
         try:
             info = json.loads(msg.data)
-            self.core.set_exposure(int(info['stamp_ns']), int(info['exposure_ns']))
+            self.core.set_exposure(int(info['stamp_ns']), int(info['exposure_ns']),
+                                   t_arrival=time.monotonic())
         except (ValueError, KeyError, TypeError):
             return
 
