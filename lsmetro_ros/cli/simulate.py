@@ -123,10 +123,17 @@ def simulate(scenario: str, out, *, seed: int = 0, rate: float = 50.0,
     log = _Progress(progress)
     log(f'simulate: scenario {scenario}, seed {seed}, cell built in '
         f'{time.monotonic() - t_build:.1f} s')
-    summary = _run_graph(cell, out, scenario=scenario, seed=seed, rate=rate, end_time=end_time,
-                         max_points=max_points, grid_spacing=grid_spacing, decimate=decimate,
-                         clock_period=clock_period, diagnostics_period=diagnostics_period,
-                         timeout_s=timeout_s, log=log)
+    try:
+        summary = _run_graph(cell, out, scenario=scenario, seed=seed, rate=rate,
+                             end_time=end_time, max_points=max_points,
+                             grid_spacing=grid_spacing, decimate=decimate,
+                             clock_period=clock_period, diagnostics_period=diagnostics_period,
+                             timeout_s=timeout_s, log=log)
+    except KeyboardInterrupt:
+        if (out / 'metadata.yaml').exists():
+            print(f'simulate: interrupted: {out} holds a partial bag (closed, readable) and '
+                  'no truth files', file=sys.stderr, flush=True)
+        raise
     write_truth_files(cell, out, scenario=scenario, seed=seed)
     return summary
 
