@@ -346,6 +346,7 @@ def reproduce(out_dir, *, seeds: int = 3, quick: bool = False, whatif_seeds: int
                            note='CRLB column: RMS predicted sigma of the distances',
                            detail=w))
     sections = [('Procedure', PROCEDURE), ('Verdicts', _verdicts(runs, cfg)),
+                ('Predicted against observed, per distance', _per_distance_text(runs)),
                 ('What a wider ICS layout or more pose shots would buy', _whatif_text(whatifs)),
                 ('Notes', '\n'.join(f'- {n}' for n in sorted({x for r in runs
                                                              for x in r.notes})) or '- none')]
@@ -370,6 +371,48 @@ def _verdicts(runs, cfg) -> str:
             out.append(f'| {r.seed} | {lab} | {o.spacing.mpe_m * 1e3:.4f} | '
                        f'{o.spacing.me_m * 1e3:.4f} | {"yes" if o.spacing.passed else "NO"} | '
                        f'{o.test["p_value"]:.3f} |')
+    return '\n'.join(out)
+
+
+def per_distance_consistency(runs, label: str = 'lsmetro') -> list[dict]:
+    """Per (placement, distance): RMS error over the seeds, RMS predicted sigma, and the
+    chi-square test of its normalised errors (one per seed)."""
+    from lsmetro_ros.core.verify import chi2_test
+
+    keys = [(r.placement, r.name) for r in runs[0].sse[label].spacing.rows]
+    out = []
+    for key in keys:
+        e, sg = [], []
+        for run in runs:
+            for row in run.sse[label].spacing.rows:
+                if (row.placement, row.name) == key:
+                    e.append(row.error_m)
+                    sg.append(row.sigma_m)
+        e, sg = np.array(e), np.array(sg)
+        t = chi2_test(e / sg)
+        out.append({'placement': key[0], 'distance': key[1], 'n': int(e.size),
+                    'rms_error_mm': float(np.sqrt(np.mean(e ** 2))) * 1e3,
+                    'rms_sigma_mm': float(np.sqrt(np.mean(sg ** 2))) * 1e3,
+                    'mean_error_mm': float(e.mean()) * 1e3, 'chi2_p': t['p_value'],
+                    'passed': t['passed']})
+    return out
+
+
+def _per_distance_text(runs) -> str:
+    out = []
+    for label in ('lsmetro', 'paper'):
+        rows = per_distance_consistency(runs, label)
+        out += [f'{label} chain over {len(runs)} seed(s): RMS error and mean error over the '
+                'seeds against the RMS predicted sigma; chi-square of the normalised errors '
+                '(alpha 0.01).', '',
+                '| placement | distance | RMS error (mm) | mean error (mm) | predicted sigma '
+                '(mm) | ratio | chi2 p | consistent |', '|---|---|---|---|---|---|---|---|']
+        for d in rows:
+            out.append(f'| {d["placement"]} | {d["distance"]} | {d["rms_error_mm"]:.4f} | '
+                       f'{d["mean_error_mm"]:+.4f} | {d["rms_sigma_mm"]:.4f} | '
+                       f'{d["rms_error_mm"] / d["rms_sigma_mm"]:.2f} | {d["chi2_p"]:.3f} | '
+                       f'{"yes" if d["passed"] else "NO"} |')
+        out.append('')
     return '\n'.join(out)
 
 
