@@ -123,6 +123,16 @@ def simulate(scenario: str, out, *, seed: int = 0, rate: float = 50.0,
     log = _Progress(progress)
     log(f'simulate: scenario {scenario}, seed {seed}, cell built in '
         f'{time.monotonic() - t_build:.1f} s')
+    import signal
+    import threading
+
+    def on_term(signum, frame):
+        raise KeyboardInterrupt
+
+    # SIGTERM like Ctrl-C: the partial bag gets closed (installed before rclpy.init, whose
+    # handlers chain to it)
+    old_term = signal.signal(signal.SIGTERM, on_term) \
+        if threading.current_thread() is threading.main_thread() else None
     try:
         summary = _run_graph(cell, out, scenario=scenario, seed=seed, rate=rate,
                              end_time=end_time, max_points=max_points,
@@ -134,6 +144,9 @@ def simulate(scenario: str, out, *, seed: int = 0, rate: float = 50.0,
             print(f'simulate: interrupted: {out} holds a partial bag (closed, readable) and '
                   'no truth files', file=sys.stderr, flush=True)
         raise
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
     write_truth_files(cell, out, scenario=scenario, seed=seed)
     return summary
 
