@@ -151,3 +151,21 @@ def test_simulate_refuses_non_empty_out(tmp_path, capsys):
     assert 'error:' in err and 'no-such-scenario' in err
     assert main(['simulate', SCENARIO, '--out', str(tmp_path / 'new'), '--rate', '0']) == 1
     assert '--rate' in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_simulate_full_size_inspection(tmp_path):
+    """Full size (make test-full): the whole rlshs-inspection plan with full scanner clouds
+    (about 120k points each) through DDS; every event arrives."""
+    from lsmetro_ros.sim.cell import Cell
+
+    out = tmp_path / 'bag'
+    r = lsmetro('simulate', 'rlshs-inspection', '--out', str(out), '--rate', '200', timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    cell = Cell('rlshs-inspection', seed=0)
+    expected = {}
+    for e in cell.events():
+        expected[e.topic] = expected.get(e.topic, 0) + 1
+    info = B.bag_info(out)
+    got = {t: v['count'] for t, v in info['topics'].items() if t not in ('/clock', '/diagnostics')}
+    assert got == expected
