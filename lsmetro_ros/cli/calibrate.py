@@ -60,6 +60,10 @@ def register(sub) -> None:
                         help="take the certificate data from this scenario's design")
         mp.add_argument('--no-truth', action='store_true',
                         help='ignore a truth.yaml beside the bag')
+        mp.add_argument('--smr-radius', type=float, default=0.00635,
+                        help='SMR radius of the tracker probe, m (iGPS eq. 4; default 0.5 in)')
+        mp.add_argument('--frame-points', type=int, choices=(3, 4), default=4,
+                        help='i5IS sensor frame from 3 or 4 receivers (iGPS section 2.2)')
         mp.add_argument('--quiet', action='store_true', help='no progress on stderr')
         mp.set_defaults(func=run_bag, method=m)
     s = msub.add_parser('study', help='all methods over many simulated seeds (issue 5 targets)')
@@ -130,8 +134,21 @@ def calibration_file(result, prov) -> object:
                        residuals=residuals, provenance=prov, extra=extra)
 
 
+def run_data(events, certs, *, progress=None, smr_radius=0.00635, frame_points=4):
+    """The calibration run of ``events``: an iGPS run when the certificates hold a sphere
+    board and iGPS receivers, else an MNCT run."""
+    from lsmetro_ros.core.calibration import igps_data_from_events, mnct_data_from_events
+
+    arts = certs.get('artifacts', {}) if isinstance(certs, dict) else {}
+    if any(a.get('type') == 'sphere_board' for a in arts.values()) and \
+            certs.get('rig', {}).get('igps_receivers'):
+        return igps_data_from_events(events, certs, smr_radius=smr_radius,
+                                     frame_points=frame_points, progress=progress)
+    return mnct_data_from_events(events, certs, progress=progress)
+
+
 def run_bag(args) -> int:
-    from lsmetro_ros.core.calibration import calibrate, mnct_data_from_events
+    from lsmetro_ros.core.calibration import calibrate
     from lsmetro_ros.io.extrinsics import write_calibration
     from lsmetro_ros.io.fileio import load_yaml, provenance, write_json_atomic
 
@@ -144,8 +161,8 @@ def run_bag(args) -> int:
     t0 = time.perf_counter()
     events = read_events(bag)
     say(f'{len(events)} messages; fitting sphere centres')
-    data = mnct_data_from_events(events, certs,
-                                 progress=lambda i, n: say(f'  scan {i}/{n}'))
+    data = run_data(events, certs, progress=lambda i, n: say(f'  scan {i}/{n}'),
+                    smr_radius=args.smr_radius, frame_points=args.frame_points)
     truth = None
     tp = bag / 'truth.yaml'
     if tp.exists() and not args.no_truth:
@@ -175,7 +192,7 @@ def study(scenario: str, seeds, *, methods=None, grid_spacing=None, max_points=N
     """Run ``methods`` on simulated cells of ``scenario`` for each seed; the summary dict."""
     import numpy as np
 
-    from lsmetro_ros.core.calibration import calibrate, mnct_data_from_events
+    from lsmetro_ros.core.calibration import calibrate
     from lsmetro_ros.sim.cell import Cell
 
     say = progress or (lambda *a: None)
@@ -192,7 +209,7 @@ def study(scenario: str, seeds, *, methods=None, grid_spacing=None, max_points=N
         events = cell.events()
         truth = cell.truth()
         t1 = time.perf_counter()
-        data = mnct_data_from_events(events, cell.certificates())
+        data = run_data(events, cell.certificates())
         t_fit.append(time.perf_counter() - t1)
         for m in methods:
             t2 = time.perf_counter()
@@ -224,6 +241,9 @@ def study(scenario: str, seeds, *, methods=None, grid_spacing=None, max_points=N
         crlb_t = np.array([r['crlb_sigma_translation_mm'] for r in reps])
         entry = {
             'n': len(reps),
+            'true_X_calibration_error_mm': float(np.mean([r['true_calibration_error_mm']
+                                                          for r in reps]))
+            if 'true_calibration_error_mm' in reps[0] else None,
             'calibration_error_mm': {'mean': float(ce.mean()), 'max': float(cm.max()),
                                      'std_over_seeds': float(ce.std(ddof=1)) if len(ce) > 1
                                      else None},

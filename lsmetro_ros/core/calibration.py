@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from lsmetro_ros.core.fusion import fuse_points
-from lsmetro_ros.core.handeye import so3_left_jac_inv, solve_axb
+from lsmetro_ros.core.handeye import so3_left_jac_inv, solve_axb, solve_axyb
 from lsmetro_ros.core.registration import registration_covariance, rigid_transform
 from lsmetro_ros.core.rlshs_calib import (
     VirtualPoint,
@@ -52,6 +52,7 @@ from lsmetro_ros.core.se3 import (
     compose_covariance,
     invert,
     invert_covariance,
+    point_covariance_from_pose,
     skew,
     transform_points,
 )
@@ -60,7 +61,8 @@ from lsmetro_ros.errors import ConvergenceError, DegenerateError, InputError
 
 __all__ = ['METHODS', 'Adjustment', 'AdjustmentResult', 'CalibrationResult', 'MnctPosition',
            'MnctData', 'mnct_data_from_events', 'match_to_nominal', 'calibrate_mnct',
-           'calibrate', 'pose_errors']
+           'calibrate', 'pose_errors', 'IgpsDwell', 'IgpsData', 'igps_data_from_events',
+           'calibrate_igps']
 
 METHODS = ('rlshs-mnct', 'conventional', 'igps-tracker', 'igps-no-tracker', 'lsmetro')
 KIND_ICS, KIND_MNCT, KIND_SPHERE = 1, 2, 3
@@ -794,6 +796,9 @@ def calibrate_mnct(data: MnctData, method: str, *, truth: dict | None = None,
         rep['crlb_sigma_translation_mm'] = float(np.sqrt(np.trace(crlb[:3, :3]))) * 1e3
         rep['mahalanobis_sq'] = float(e @ np.linalg.solve(crlb, e))
         rep['error_vector'] = e.tolist()
+        # the measure's floor: the same points and ICS poses with the true calibration
+        floor = CalibrationResult(method, X_true, res.cov, per_position=res.per_position)
+        rep['true_calibration_error_mm'] = paper_error(floor)['mean'] * 1e3
     res.report = rep
     return res
 
@@ -820,7 +825,413 @@ def calibrate(method: str, data, *, truth: dict | None = None) -> CalibrationRes
     return calibrate_igps(data, method, truth=truth)
 
 
-def calibrate_igps(data, method, *, truth=None):  # replaced below when iGPS lands
-    raise InputError('data', 'an MNCT run (the igps-cal methods need an iGPS run)',
-                     type(data).__name__)
+# ============================================================== calibration runs (iGPS)
 
+@dataclass
+class IgpsDwell:
+    """One settled robot pose of an iGPS calibration run.
+
+    receivers : {receiver_id: (xyz (3,), cov (3, 3))} rig receivers in the igps frame, fused.
+    spheres : {sphere_id: (xyz, cov)} identified board sphere centres in the scanner frame.
+    t_ns : the scan's stamp.
+    """
+
+    receivers: dict
+    spheres: dict
+    t_ns: int
+
+
+@dataclass
+class IgpsData:
+    """An iGPS calibration run (iGPS paper §4) with the certificate data (no truth)."""
+
+    dwells: list
+    board_nominal: dict         # {sphere_id: xyz in the board frame}
+    board_sigma: float          # per-coordinate CMM sigma (m)
+    sphere_radius: float
+    receivers_nominal: dict     # {receiver_id: xyz in the ICS}
+    probe_id: int | None        # the sphere the tracker probed with its SMR (eq. 4)
+    probe_igps: tuple | None    # (xyz, cov) of its centre in the igps frame (via monuments)
+    T_igps_tracker: tuple | None
+    frame_points: int = 4       # sensor frame by the 3- or 4-point method (§2.2)
+
+
+def igps_data_from_events(events, certificates: dict, *, smr_radius: float = 0.00635,
+                          frame_points: int = 4, min_inliers: int = 200,
+                          progress=None) -> IgpsData:
+    """Gather an iGPS calibration run from ``(t_ns, topic, payload)`` events.
+
+    Rig receivers are fused over each settled interval (``/robot/moving`` false) with a
+    scan; the board spheres of the scan are fitted and identified against the board
+    certificate (>= 3 in view), else the one nearest the optical axis is taken as the probed
+    sphere (the view aims at it).  The tracker's monument measurements align tracker and
+    iGPS (weighted registration); its SMR probe points give the probed sphere's centre
+    (iGPS eq. 4: radius ``R_sphere + smr_radius``).
+    """
+    from lsmetro_ros.core.registration import weighted_rigid
+    from lsmetro_ros.core.sphere_fit import fit_probed_sphere
+
+    events = sorted(events, key=lambda e: e[0])
+    arts = certificates.get('artifacts', {})
+    board = next((a for a in arts.values() if a.get('type') == 'sphere_board'), None)
+    if board is None:
+        raise InputError('certificates', 'a sphere_board artifact', sorted(arts))
+    nominal = {int(k): np.asarray(v, float) for k, v in board['points'].items()}
+    radius = float(np.median([float(r) for r in board.get('radii', {}).values()] or [0.0127]))
+    rig = certificates.get('rig', {})
+    rec_nom = {int(r['id']): np.asarray(r['xyz'], float) for r in rig.get('igps_receivers', [])}
+    if len(rec_nom) < 3:
+        raise InputError('certificates', 'rig.igps_receivers with >= 3 receivers', len(rec_nom))
+    settled = _settled_intervals(events)
+
+    def interval(t):
+        for n, (a, b) in enumerate(settled):
+            if a <= t < b:
+                return n
+        return None
+
+    rec: dict = {}
+    mon_igps: dict = {}
+    mon_trk: dict = {}
+    probe: dict = {}
+    scans: dict = {}
+    for t, topic, p in events:
+        if topic == '/igps/receivers':
+            n = interval(t)
+            for k in range(len(p['receiver_id'])):
+                rid, sid = int(p['receiver_id'][k]), int(p['sensor_id'][k])
+                item = (np.array([p['x'][k], p['y'][k], p['z'][k]], float), _rows_cov(p, k))
+                if sid == 0:
+                    mon_igps.setdefault(rid, []).append(item)
+                elif n is not None and rid in rec_nom:
+                    rec.setdefault(n, {}).setdefault(rid, []).append(item)
+        elif topic == '/tracker/measurements':
+            for k in range(len(p['kind'])):
+                item = (np.array([p['x'][k], p['y'][k], p['z'][k]], float), _rows_cov(p, k))
+                tid, kind = int(p['target_id'][k]), int(p['kind'][k])
+                if kind == 4:
+                    mon_trk.setdefault(tid, []).append(item)
+                elif kind == KIND_SPHERE:
+                    probe.setdefault(tid, []).append(item)
+        elif topic == '/scanner/points':
+            n = interval(t)
+            if n is not None:
+                scans.setdefault(n, []).append((t, _cloud_points(p)))
+    T_igps_trk = None
+    common = sorted(set(mon_igps) & set(mon_trk))
+    if len(common) >= 3:
+        a = [_fuse(mon_trk[i]) for i in common]
+        b = [_fuse(mon_igps[i]) for i in common]
+        reg = weighted_rigid(np.array([x for x, _ in a]), np.array([x for x, _ in b]),
+                             cov_b=np.array([c for _, c in a]),
+                             cov_a=np.array([c for _, c in b]))
+        T_igps_trk = (reg.T_a_b, reg.cov)
+    probe_id, probe_igps = None, None
+    if probe and T_igps_trk is not None:
+        probe_id = max(probe, key=lambda i: len(probe[i]))
+        pts = np.array([x for x, _ in probe[probe_id]])
+        sig = np.sqrt(np.mean([np.trace(c) / 3 for _, c in probe[probe_id]]))
+        f = fit_probed_sphere(pts, sphere_radius=radius, probe_radius=smr_radius, sigma=sig)
+        c = transform_points(T_igps_trk[0], f.centre[None])[0]
+        C = point_covariance_from_pose(T_igps_trk[0], T_igps_trk[1], f.centre[None],
+                                       f.cov_centre)[0]
+        probe_id, probe_igps = int(probe_id), (c, C)
+    dwells = []
+    total = sum(len(v) for v in scans.values())
+    done = 0
+    for n in sorted(scans):
+        if n not in rec or len(rec[n]) < frame_points:
+            continue
+        recv = {rid: _fuse(v) for rid, v in rec[n].items()}
+        for t, pts in scans[n][:1]:
+            done += 1
+            if progress:
+                progress(done, total)
+            try:
+                fits = fit_spheres(pts, nominal_radius=radius, known_radius=True,
+                                   min_inliers=min_inliers)
+            except DegenerateError:
+                continue
+            C = np.array([f.centre for f in fits])
+            spheres = {}
+            if len(fits) >= 3:
+                try:
+                    ids = match_to_nominal(C, nominal)[0][0]
+                    spheres = {int(i): (f.centre, f.cov_centre)
+                               for i, f in zip(ids, fits, strict=True)}
+                except DegenerateError:
+                    spheres = {}
+            if not spheres and probe_id is not None:
+                j = int(np.argmin(np.hypot(C[:, 0], C[:, 1])))
+                spheres = {probe_id: (fits[j].centre, fits[j].cov_centre)}
+            if spheres:
+                dwells.append(IgpsDwell(recv, spheres, int(t)))
+    if len(dwells) < 3:
+        raise DegenerateError(f'iGPS calibration run: {len(dwells)} usable dwells (scan + '
+                              f'{frame_points} receivers), need >= 3 (too few poses)')
+    return IgpsData(dwells, nominal, float(board.get('distance_sigma_m', 1e-6)) / np.sqrt(2),
+                    radius, rec_nom, probe_id, probe_igps, T_igps_trk, frame_points)
+
+
+def _sensor_frame_points(data: IgpsData, rec: dict):
+    """(points (k, 3) in frame order A, B, C[, D]) of the receivers ``rec`` {id: xyz}."""
+    from lsmetro_ros.core.rlshs_calib import largest_triangle
+
+    ids = sorted(rec)
+    if data.frame_points == 4:
+        use = ids[:4]
+    else:
+        P = np.array([data.receivers_nominal[i] for i in ids])
+        use = [ids[i] for i in largest_triangle(P)]
+    return use
+
+
+def _igps_frames(data: IgpsData):
+    """Per dwell ``T_igps_S`` (paper sensor frame) and the fixed ``T_ics_S``."""
+    from lsmetro_ros.core.igps_frame import sensor_frame, sensor_frame_covariance
+
+    use = _sensor_frame_points(data, data.receivers_nominal)
+    T_ics_S = sensor_frame(np.array([data.receivers_nominal[i] for i in use]),
+                           method=data.frame_points)
+    out = []
+    for d in data.dwells:
+        if not all(i in d.receivers for i in use):
+            out.append(None)
+            continue
+        P = np.array([d.receivers[i][0] for i in use])
+        Cp = np.array([d.receivers[i][1] for i in use])
+        out.append((sensor_frame(P, method=data.frame_points),
+                    sensor_frame_covariance(P, Cp, method=data.frame_points)))
+    return out, T_ics_S
+
+
+def _igps_ma(data: IgpsData, max_condition: float = 1e6,
+             max_sigma_rotation: float = 1e-3) -> CalibrationResult:
+    """M-A (iGPS eq. 1-2, 8-9): the probed sphere's centre, global by the tracker, mapped
+    into each dwell's sensor frame, registered (SVD) to its centres in the scanner frame."""
+    if data.probe_igps is None:
+        raise DegenerateError('igps-tracker (M-A) needs the tracker: no probed sphere or no '
+                              'monument alignment in the run')
+    frames, T_ics_S = _igps_frames(data)
+    cC, cS, CC, CS = [], [], [], []
+    for d, fr in zip(data.dwells, frames, strict=True):
+        if fr is None or data.probe_id not in d.spheres:
+            continue
+        T_igps_S, cov_S = fr
+        T_S_igps, cov_Si = invert_covariance(T_igps_S, cov_S)
+        c, C = data.probe_igps
+        cS.append(transform_points(T_S_igps, c[None])[0])
+        CS.append(point_covariance_from_pose(T_S_igps, cov_Si, c[None], C)[0])
+        cC.append(d.spheres[data.probe_id][0])
+        CC.append(d.spheres[data.probe_id][1])
+    cC, cS = np.array(cC), np.array(cS)
+    if len(cC) < 3:
+        raise DegenerateError(f'igps-tracker (M-A): the probed sphere is in {len(cC)} dwells '
+                              f'(< 3, too few poses)')
+    sv = np.linalg.svd(cC - cC.mean(0), compute_uv=False)
+    cond = float((sv[0] / max(sv[1], 1e-300)) ** 2)
+    if cond > max_condition:
+        raise DegenerateError(f'igps-tracker (M-A): the sphere centres in the scanner frame are '
+                              f'collinear (condition {cond:.3g} > {max_condition:.3g})')
+    T_S_C = rigid_transform(cC, cS)
+    cov_SC = registration_covariance(T_S_C, cC, cov_b=np.array(CC), cov_a=np.array(CS))
+    s_rot = float(np.sqrt(np.linalg.eigvalsh(cov_SC[3:, 3:]).max()))
+    if s_rot > max_sigma_rotation:
+        raise DegenerateError(f'igps-tracker (M-A): rotation undetermined: the sphere centres '
+                              f'span {sv[0] / np.sqrt(len(cC)) * 1e3:.3g} mm in the scanner '
+                              f'frame (rotation sigma {np.degrees(s_rot):.3g} deg > '
+                              f'{np.degrees(max_sigma_rotation):.3g} deg); measure the sphere '
+                              f'at different places in the field of view')
+    X, cov = compose_covariance(T_ics_S, np.zeros((6, 6)), T_S_C, cov_SC)
+    return CalibrationResult('igps-tracker', X, cov, extra={'n_dwells': len(cC),
+                                                           'condition': cond})
+
+
+def _board_triple(data: IgpsData):
+    from lsmetro_ros.core.rlshs_calib import largest_triangle
+
+    counts: dict = {}
+    for d in data.dwells:
+        if len(d.spheres) >= 3:
+            key = tuple(sorted(d.spheres))
+            counts[key] = counts.get(key, 0) + 1
+    ids = sorted(data.board_nominal)
+    common = [i for i in ids if sum(i in d.spheres for d in data.dwells
+                                    if len(d.spheres) >= 3) >= 3]
+    if len(common) < 3:
+        raise DegenerateError('igps-no-tracker (M-B): fewer than 3 dwells see three common '
+                              'spheres (too few poses)')
+    P = np.array([data.board_nominal[i] for i in common])
+    return [common[i] for i in largest_triangle(P)]
+
+
+def _igps_mb(data: IgpsData) -> CalibrationResult:
+    """M-B (iGPS eq. 3, 10-12): the target frame from three sphere centres per dwell, the
+    sensor frame per dwell, ``A_j X = Y B_j`` by Shah's closed form + joint refinement."""
+    from lsmetro_ros.core.rlshs_calib import three_point_frame
+
+    frames, T_ics_S = _igps_frames(data)
+    tri = _board_triple(data)
+    A, B, cA = [], [], []
+    for d, fr in zip(data.dwells, frames, strict=True):
+        if fr is None or not all(i in d.spheres for i in tri):
+            continue
+        T_C_O = three_point_frame(*(d.spheres[i][0] for i in tri))
+        A.append(fr[0])
+        cA.append(fr[1])
+        B.append(invert(T_C_O))
+    if len(A) < 3:
+        raise DegenerateError(f'igps-no-tracker (M-B): {len(A)} dwells with the target frame '
+                              f'(< 3, too few poses)')
+    he = solve_axyb(np.array(A), np.array(B))
+    X, cov = compose_covariance(T_ics_S, np.zeros((6, 6)), he.X, he.cov[:6, :6])
+    return CalibrationResult('igps-no-tracker', X, cov,
+                             extra={'n_dwells': len(A), 'T_igps_board_frame': he.Y,
+                                    'condition': he.condition, 'spheres': tri})
+
+
+def _igps_adjustment(data: IgpsData, X0, T_igps_board0, *, init=None):
+    frames, T_ics_S = _igps_frames(data)
+    adj = Adjustment()
+    adj.add_pose('X', X0)
+    for j, (d, fr) in enumerate(zip(data.dwells, frames, strict=True)):
+        T0 = fr[0] @ invert(T_ics_S) if fr is not None else None
+        if T0 is None:
+            ids = sorted(set(d.receivers) & set(data.receivers_nominal))
+            T0 = rigid_transform(np.array([data.receivers_nominal[i] for i in ids]),
+                                 np.array([d.receivers[i][0] for i in ids]))
+        adj.add_pose(f'ics{j}', T0 if init is None else init[f'ics{j}'])
+    adj.add_pose('board', T_igps_board0 if init is None else init['board'])
+    cb = np.eye(3) * max(data.board_sigma, 1e-7) ** 2
+    for i, x in data.board_nominal.items():
+        adj.add_point(f'b{i}', x)
+        adj.point_prior(f'b{i}', x, cb, tag=('board_cmm', i))
+    cr = np.eye(3) * (1e-6) ** 2
+    for r, x in data.receivers_nominal.items():
+        adj.add_point(f'r{r}', x)
+        adj.point_prior(f'r{r}', x, cr, tag=('receiver_cert', r))
+    for j, d in enumerate(data.dwells):
+        for r, (y, C) in d.receivers.items():
+            if r in data.receivers_nominal:
+                adj.point_obs(y, C, [(f'ics{j}', 1)], f'r{r}', tag=('igps', j, r))
+        for i, (y, C) in d.spheres.items():
+            adj.point_obs(y, C, [('X', -1), (f'ics{j}', -1), ('board', 1)], f'b{i}',
+                          tag=('scanner', j, i))
+    if data.probe_igps is not None:
+        c, C = data.probe_igps
+        adj.point_obs(c, C, [('board', 1)], f'b{data.probe_id}', tag=('tracker', data.probe_id))
+    return adj
+
+
+def _igps_lsmetro(data: IgpsData) -> CalibrationResult:
+    try:
+        start = _igps_mb(data)
+        X0 = start.T_ics_scanner
+    except DegenerateError:
+        start = _igps_ma(data)
+        X0 = start.T_ics_scanner
+    # board pose start: scanner centres of a dwell mapped to igps vs the nominal
+    frames, T_ics_S = _igps_frames(data)
+    ids, pw, pn = [], [], []
+    for d, fr in zip(data.dwells, frames, strict=True):
+        if fr is None:
+            continue
+        T = fr[0] @ invert(T_ics_S) @ X0
+        for i, (y, _) in d.spheres.items():
+            ids.append(i)
+            pw.append(transform_points(T, y[None])[0])
+            pn.append(data.board_nominal[i])
+    if len(set(ids)) < 3:
+        raise DegenerateError('lsmetro (iGPS): fewer than 3 distinct board spheres seen')
+    T_b0 = rigid_transform(np.array(pn), np.array(pw))
+    adj = _igps_adjustment(data, X0, T_b0)
+    res = adj.solve()
+    out = CalibrationResult('lsmetro', res.poses['X'], res.block('X'),
+                            extra={'adjustment': res, 'model': adj})
+    out.residuals = {'chi2': res.chi2, 'dof': res.dof, 'variance_factor': res.variance_factor,
+                     'condition': res.condition}
+    return out
+
+
+def igps_paper_error(data: IgpsData, X) -> dict:
+    """iGPS §5.1 measure: per dwell that sees the probed sphere, the distance between its
+    centre by the tracker and by the calibrated unit (scanner centre mapped with the dwell's
+    sensor frame and ``X = T_ics_scanner``), m."""
+    if data.probe_igps is None:
+        return {'mean': float('nan'), 'max': float('nan'), 'per_dwell': []}
+    frames, T_ics_S = _igps_frames(data)
+    c = data.probe_igps[0]
+    d_ = []
+    for d, fr in zip(data.dwells, frames, strict=True):
+        if fr is None or data.probe_id not in d.spheres:
+            continue
+        T = fr[0] @ invert(T_ics_S) @ X
+        d_.append(float(np.linalg.norm(transform_points(T, d.spheres[data.probe_id][0][None])[0]
+                                       - c)))
+    return {'mean': float(np.mean(d_)), 'max': float(np.max(d_)), 'per_dwell': d_}
+
+
+def igps_truth_values(data: IgpsData, truth: dict) -> dict:
+    """True values of the iGPS ``lsmetro`` adjustment's unknowns (sim only)."""
+    X = np.asarray(truth['calibration']['T_ics_scanner'], float)
+    frames = {k[len('T_world_'):]: np.asarray(v, float) for k, v in truth['frames'].items()}
+    T_igps_w = invert(frames['igps'])
+    art = next(a for n, a in truth['artifacts'].items() if n.startswith('board'))
+    T_w_b = np.asarray(art['T_world_artifact'], float)
+    tgt = {int(t['id']): np.asarray(t['xyz'], float) for t in truth['targets']}
+    scans = {int(s['stamp_ns']): np.asarray(s['T_world_scanner'], float)
+             for s in truth['scans']}
+    poses = {'X': X, 'board': T_igps_w @ T_w_b}
+    points = {f'b{i}': transform_points(invert(T_w_b), tgt[i][None])[0]
+              for i in data.board_nominal}
+    for r in truth.get('igps_receivers_ics', []):
+        points[f'r{int(r["id"])}'] = np.asarray(r['xyz'], float)
+    for j, d in enumerate(data.dwells):
+        poses[f'ics{j}'] = T_igps_w @ scans[d.t_ns] @ invert(X)
+    return {'poses': poses, 'points': points}
+
+
+def igps_crlb(data: IgpsData, truth: dict) -> np.ndarray:
+    """6x6 CRLB of ``T_ics_scanner`` for this run (the iGPS ``lsmetro`` model at the truth)."""
+    tv = igps_truth_values(data, truth)
+    adj = _igps_adjustment(data, tv['poses']['X'], tv['poses']['board'], init=tv['poses'])
+    H = adj.information(tv['poses'], tv['points'])
+    i, n = adj._index()[0]['X']
+    return np.linalg.inv(H)[i:i + n, i:i + n]
+
+
+def calibrate_igps(data: IgpsData, method: str, *, truth: dict | None = None) -> CalibrationResult:
+    """One method on an iGPS run (``igps-tracker``, ``igps-no-tracker``, ``lsmetro``)."""
+    if not isinstance(data, IgpsData):
+        raise InputError('data', 'an MnctData or IgpsData calibration run', type(data).__name__)
+    fn = {'igps-tracker': _igps_ma, 'igps-no-tracker': _igps_mb, 'lsmetro': _igps_lsmetro}
+    if method not in fn:
+        raise InputError('method', "'igps-tracker', 'igps-no-tracker' or 'lsmetro' for an "
+                         "iGPS run", method)
+    res = fn[method](data)
+    pe = igps_paper_error(data, res.T_ics_scanner)
+    ev = np.linalg.eigvalsh(res.cov)
+    rep: dict[str, Any] = {
+        'method': method,
+        'calibration_error_mm': {'mean': pe['mean'] * 1e3, 'max': pe['max'] * 1e3,
+                                 'per_dwell': [x * 1e3 for x in pe['per_dwell']]},
+        'n_positions': len(data.dwells),
+        'sigma_translation_mm': float(np.sqrt(np.trace(res.cov[:3, :3]))) * 1e3,
+        'sigma_rotation_deg': float(np.degrees(np.sqrt(np.trace(res.cov[3:, 3:])))),
+        'covariance_condition': float(ev[-1] / max(ev[0], 1e-300)),
+        'sensor_frame': f'{data.frame_points}-point',
+    }
+    if truth is not None:
+        X_true = np.asarray(truth['calibration']['T_ics_scanner'], float)
+        rot, tr = pose_errors(res.T_ics_scanner, X_true)
+        rep['rotation_error_deg'] = rot
+        rep['translation_error_mm'] = tr * 1e3
+        crlb = igps_crlb(data, truth)
+        e = boxminus(res.T_ics_scanner, X_true)
+        rep['crlb_ratio'] = float(np.sqrt(e @ np.linalg.solve(crlb, e) / 6.0))
+        rep['crlb_sigma_translation_mm'] = float(np.sqrt(np.trace(crlb[:3, :3]))) * 1e3
+        rep['mahalanobis_sq'] = float(e @ np.linalg.solve(crlb, e))
+        rep['error_vector'] = e.tolist()
+        rep['true_calibration_error_mm'] = igps_paper_error(data, X_true)['mean'] * 1e3
+    res.report = rep
+    return res
