@@ -169,3 +169,16 @@ def test_simulate_full_size_inspection(tmp_path):
     info = B.bag_info(out)
     got = {t: v['count'] for t, v in info['topics'].items() if t not in ('/clock', '/diagnostics')}
     assert got == expected
+
+
+def test_bench_sim_json():
+    import json
+
+    r = lsmetro('bench', 'sim', '--json', '--scenarios', 'rlshs-field', '--end-time', '60',
+                '--rate', '100', timeout=240)
+    assert r.returncode == 0, r.stderr[-3000:]
+    result = json.loads(r.stdout.strip().splitlines()[-1])
+    row = result['scenarios']['rlshs-field']
+    assert row['sim_duration_s'] == 60.0
+    assert 0 < row['speedup'] <= 100 * 1.05           # the clock ceiling holds
+    assert row['messages'] > 61 and row['bag_bytes'] > 0
