@@ -438,6 +438,7 @@ class CloudTransformer:
                              np.empty((6, b)))
         X, Y, F, V = self._scratch
         X[3] = 1.0
+        F[0] = 1.0
         in_xyz = [self._field_view(inp, n, self.in_step, o, d) for o, d in self.in_xyz]
         s = np.dtype(self.precision).itemsize
         out_xyz = np.ndarray((n, 3), dtype=np.dtype(self.precision), buffer=out,
@@ -472,9 +473,8 @@ class CloudTransformer:
                 copyto(out_xyz[s0:s1, k], Ym[k])
             if n_unc:
                 Fm = F[:, :m]
-                q = Ym - M[:, 3:4]        # R p, world axes, relative to the scanner origin
-                Fm[1:4] = q
-                Fm[0] = 1.0
+                q = Fm[1:4]              # R p: world axes, relative to the scanner origin
+                np.subtract(Ym, M[:, 3:4], out=q)
                 np.multiply(q, q, out=Fm[4:7])
                 np.multiply(q[0], q[1], out=Fm[7])
                 np.multiply(q[0], q[2], out=Fm[8])
@@ -484,7 +484,8 @@ class CloudTransformer:
                 if self.uncertainty == 'sigma':
                     np.maximum(Vm, 0.0, out=Vm)
                     np.sqrt(Vm, out=Vm)
-                copyto(out_unc[s0:s1], Vm.T, casting='same_kind')
+                for k in range(n_unc):
+                    copyto(out_unc[s0:s1, k], Vm[k], casting='same_kind')
             for src, dst in copies:
                 copyto(dst[s0:s1], src[s0:s1])
         return finite
@@ -773,7 +774,7 @@ class GlobalizerConfig:
     max_motion_m: float = 200e-6
     max_motion_rad: float = 5e-3
     max_chi2: float = 22.46      # chi-square, 6 dof, p = 0.999
-    max_pending: int = 8
+    max_pending: int = 16
     pose_history_ns: int = 10_000_000_000
 
 
