@@ -206,3 +206,36 @@ def test_cli_refuses_a_bag_without_tracker_measurements(tmp_path, capsys):
                  '--quiet']) == 1
     err = capsys.readouterr().err
     assert 'empty_bag' in err and 'no /tracker/measurements' in err
+
+
+def test_rlshs_field_file_covariance_by_bootstrap():
+    net = make_network(stations=4, gcps=24, seed=11)
+    meas = fb.measurements_from_rows(to_rows(net))
+    cals = calibrations(net)
+    first = fb.build_field(meas, cals, method='rlshs', methods=('rlshs',), bootstrap=0)
+    boot = fb.build_field(meas, cals, method='rlshs', methods=('rlshs',), bootstrap=12)
+    assert boot.result.info['covariance'].startswith('parametric bootstrap')
+    assert np.all(np.linalg.eigvalsh(boot.result.cov_gcp) > 0)
+    # the first-order formula is too optimistic (see bootstrap_covariance)
+    assert (np.trace(boot.result.cov_gcp.sum(0)) > 1.5 * np.trace(first.result.cov_gcp.sum(0)))
+    assert np.all(boot.result.cov_station[0] == 0)
+
+
+@pytest.mark.slow
+def test_rlshs_bootstrap_covariance_matches_monte_carlo_scatter():
+    from lsmetro_ros.core.se3 import boxminus
+
+    E, C, D, CS = [], [], [], []
+    for s in range(30):
+        net = make_network(stations=4, gcps=24, seed=11, noise_seed=s)
+        meas = fb.measurements_from_rows(to_rows(net))
+        r = fb.build_field(meas, calibrations(net), snooping=False, method='rlshs',
+                           methods=('rlshs',), bootstrap=40).result
+        E.append(r.X_world - net.X_world)
+        C.append(r.cov_gcp)
+        D.append(boxminus(r.T_world_tracker[2], net.T_world_tracker[2]))
+        CS.append(r.cov_station[2])
+    ratio = np.mean(np.array(E) ** 2, 0) / np.diagonal(np.mean(C, 0), axis1=1, axis2=2)
+    assert 0.75 < ratio.mean() < 1.35
+    ratio_s = np.mean(np.array(D) ** 2, 0) / np.diag(np.mean(CS, 0))
+    assert np.all((ratio_s > 0.4) & (ratio_s < 1.6))

@@ -45,7 +45,7 @@ import numpy as np
 from lsmetro_ros.core import network as nw
 from lsmetro_ros.core.fusion import fuse_points
 from lsmetro_ros.core.registration import rigid_transform, umeyama
-from lsmetro_ros.core.se3 import invert, skew, transform_points
+from lsmetro_ros.core.se3 import boxminus, invert, skew, transform_points
 from lsmetro_ros.errors import DegenerateError, FileFormatError, InputError
 
 METHODS = ('lsmetro', 'rlshs', 'single-constraint', 'best-fit')
@@ -689,6 +689,44 @@ def method_rlshs(meas: Measurements, keep, bars: nw.Bars, members, T0, X0, CX0=N
                          'station_centres_m': c.tolist()})
 
 
+def bootstrap_covariance(meas: Measurements, keep, bars: nw.Bars, result: MethodResult,
+                         run: Callable, *, n: int = 60, seed: int = 0):
+    """Covariances of a method's estimates by a parametric bootstrap (S, 6, 6), (N, 3, 3).
+
+    The baselines' own covariance formulas ignore correlations (the fused start values
+    counted with the ranges again, station fits against GCPs fitted from the same points, the
+    datum transfer of ``rlshs``): a Monte Carlo on synthetic data showed them too small by
+    3-6x in variance.  Here ``n`` observation sets are drawn around the method's own
+    estimates with the reported sigmas (bar lengths with their calibration sigma), ``run``
+    (``(meas, bars) -> MethodResult``) repeats the method on each, and the scatter is the
+    covariance (relative standard error of a variance about sqrt(2 / n)).
+    """
+    rng = np.random.default_rng([seed, 4242])
+    o = meas.obs
+    rae0, _, _ = nw.predict_observations(result.T_world_tracker, result.X_world, o)
+    L0, _ = nw.predict_bars(result.X_world, bars) if len(bars) else (np.zeros(0), None)
+    dX, dT = [], []
+    for _ in range(n):
+        rae = rae0 + rng.standard_normal(rae0.shape) * o.sigma
+        p = nw.cartesian_from_spherical(rae)
+        m2 = Measurements(meas.station_names, meas.gcp_ids,
+                          nw.TrackerObservations(o.station, o.gcp, rae, o.sigma, o.use),
+                          p, nw.cartesian_covariance(p, o.sigma), meas.repeats)
+        b2 = (nw.Bars(bars.i, bars.j, L0 + rng.standard_normal(L0.shape) * bars.sigma,
+                      bars.sigma) if len(bars) else bars)
+        r = run(m2, b2)
+        dX.append(r.X_world - result.X_world)
+        dT.append([boxminus(r.T_world_tracker[k], result.T_world_tracker[k])
+                   for k in range(meas.S)])
+    dX = np.array(dX)
+    dT = np.array(dT)
+    dX -= dX.mean(axis=0)
+    dT -= dT.mean(axis=0)
+    cov_x = np.einsum('rni,rnj->nij', dX, dX) / (n - 1)
+    cov_s = np.einsum('rki,rkj->kij', dT, dT) / (n - 1)
+    return cov_s, cov_x
+
+
 def method_lsmetro(meas: Measurements, keep, bars: nw.Bars, T0, X0, *, datum='station1',
                    bar_mode='observation', robust=None, snooping=True, alpha=None,
                    progress=None) -> MethodResult:
@@ -829,9 +867,13 @@ def build_field(meas: Measurements, calibrations: list[BarCalibration], *,
                 bar_k_sigma: float = 4.0, bar_tolerance_m: float | None = None,
                 bar_mode: str = 'observation', robust: str | None = None,
                 snooping: bool = True, alpha: float | None = None, range_only: bool = False,
+                bootstrap: int = 60,
                 progress: Callable[[str], None] | None = None) -> FieldBuild:
     """Run steps 1-6 and every method in ``methods`` (default: all four).
 
+    ``bootstrap``: runs of the parametric bootstrap that gives the covariances when
+    ``method`` is ``rlshs`` or ``single-constraint`` (:func:`bootstrap_covariance`; 0 keeps
+    their first-order formulas, which are too small).
     ``truth`` is an optional ``(T_world_tracker (S, 4, 4), X_world (N, 3))`` in any common
     frame (the simulation's), ordered as ``meas.station_names`` and ``meas.gcp_ids``; it adds
     GCP errors and the CRLB to the report.
@@ -876,6 +918,20 @@ def build_field(meas: Measurements, calibrations: list[BarCalibration], *,
             results[name] = method_rlshs(meas, keep, bars, members, T0, X0,
                                          None if range_only else CX0,
                                          single=name == 'single-constraint', datum=datum)
+    if method in ('rlshs', 'single-constraint') and bootstrap > 0:
+        say(f'{method}: covariance by a parametric bootstrap ({bootstrap} runs) ...')
+
+        def rerun(m2, b2):
+            t0, x0, cx0 = initial_network(m2, keep)
+            return method_rlshs(m2, keep, b2, members, t0, x0, None if range_only else cx0,
+                                single=method == 'single-constraint', datum=datum)
+
+        res = results[method]
+        res.cov_station, res.cov_gcp = bootstrap_covariance(meas, keep, bars, res, rerun,
+                                                            n=bootstrap)
+        if datum == 'station1':
+            res.cov_station[0] = 0.0
+        res.info['covariance'] = f'parametric bootstrap, {bootstrap} runs'
     if 'lsmetro' in results:
         rejected = rejected + results['lsmetro'].bundle.removed
     report = _report(meas, keep, bars_ind, results, rejected, method, datum, truth, bar_mode)
