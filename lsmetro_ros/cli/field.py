@@ -87,6 +87,8 @@ def _common_options(p) -> None:
                    help='bar check: tolerance in standard deviations of a distance')
     p.add_argument('--bar-tolerance', type=float, default=None, metavar='M',
                    help='bar check: a fixed tolerance (m) instead of --bar-k')
+    p.add_argument('--bootstrap', type=int, default=60, metavar='N',
+                   help='rlshs/single-constraint: bootstrap runs for their covariances')
     p.add_argument('--sigma-scale', type=float, default=1.0,
                    help='multiply every reported sigma (what-if; 0.333 understates 3x)')
 
@@ -145,7 +147,8 @@ def read_bag_measurements(bag, *, sigma_scale=1.0):
 def build_options(args) -> dict:
     return dict(method=args.method, datum=args.datum, bar_mode=args.bar_mode,
                 robust=args.robust, snooping=not args.no_snooping, alpha=args.alpha,
-                bar_k_sigma=args.bar_k, bar_tolerance_m=args.bar_tolerance)
+                bar_k_sigma=args.bar_k, bar_tolerance_m=args.bar_tolerance,
+                bootstrap=args.bootstrap)
 
 
 def field_from_build(fb_result, provenance: dict):
