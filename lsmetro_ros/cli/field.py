@@ -232,8 +232,8 @@ def run_build(args) -> int:
                     **build_options(args))
     m = rep['methods'][rep['method']]
     chi2 = 'passed' if rep['chi2_test_passed'] else 'FAILED'
-    line = (f'{rep["method"]}: {rep["stations"]} stations, {rep["gcps"]} GCPs, variance factor '
-            f'{rep["variance_factor"]:.3f} (chi2 {chi2}), '
+    line = (f'{rep["method"]}: {rep["stations"]} stations, {rep["gcps"]} GCPs, '
+            f'lsmetro variance factor {rep["variance_factor"]:.3f} (chi2 {chi2}), '
             f'{len(rep["rejected"])} rejected, transfer error mean '
             f'{m["transfer_error_mm"]["mean"]:.4f} mm')
     if 'gcp_rms_error_mm' in m:
