@@ -1,8 +1,5 @@
 """The golden bags in bags/: readable by both readers, consistent with their truth files."""
-import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -50,8 +47,11 @@ def test_golden_bag(bag_dir):
     a = sorted((t, ts, d) for t, _, ts, d in B.read_raw(bag_dir, topics=measurement))
     b = sorted(B.read_raw_mcap(bag_dir, topics=measurement))
     assert a == b
-    n = sum(1 for _ in B.read_payloads(bag_dir, topics=measurement))
-    assert n == sum(info['topics'][t]['count'] for t in measurement)
+    seen: dict[str, int] = {}
+    for _, topic, payload in B.read_payloads(bag_dir, topics=measurement):
+        seen[topic] = seen.get(topic, 0) + 1
+        assert isinstance(payload, dict), topic
+    assert seen == {t: info['topics'][t]['count'] for t in measurement}
     # stamps of the stamped topics lie inside the plan of the truth file
     for t_ns, _topic, payload in B.read_payloads(bag_dir, topics=['/tracker/measurements']):
         assert 0 <= t_ns <= truth['duration_ns']
@@ -78,7 +78,5 @@ def test_bag_info_cli_and_truncated_bag(tmp_path, capsys):
     (broken / 'metadata.yaml').unlink()
     assert main(['bag', 'info', str(broken)]) == 1
     assert 'metadata.yaml' in capsys.readouterr().err
-    # the command line's own process: JSON output
-    r = subprocess.run([sys.executable, '-m', 'lsmetro_ros', 'bag', 'info', str(src), '--json'],
-                       capture_output=True, text=True, timeout=60, env=dict(os.environ))
-    assert r.returncode == 0 and '"topics"' in r.stdout
+    assert main(['bag', 'info', str(src), '--json']) == 0
+    assert '"topics"' in capsys.readouterr().out

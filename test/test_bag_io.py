@@ -86,14 +86,19 @@ def test_pose_with_covariance_round_trip():
 
 
 def test_fast_quaternion_matches_se3():
-    from lsmetro_ros.core.se3 import exp_so3, q_xyzw_from_R
+    from lsmetro_ros.core.se3 import R_from_q_xyzw, exp_so3, q_xyzw_from_R
 
     rng = np.random.default_rng(7)
     rots = [exp_so3(rng.normal(size=3) * s) for s in (1e-9, 0.1, 1.0, 3.0) for _ in range(50)]
     rots += [np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0]),
              np.eye(3)]
     for R in rots:
-        np.testing.assert_allclose(M.fast_q_xyzw_from_R(R), q_xyzw_from_R(R), atol=1e-12)
+        q = M.fast_q_xyzw_from_R(R)
+        np.testing.assert_allclose(q, q_xyzw_from_R(R), atol=1e-12)
+        np.testing.assert_allclose(M.fast_R_from_q_xyzw(*q), R_from_q_xyzw(q), atol=1e-12)
+        np.testing.assert_allclose(M.fast_R_from_q_xyzw(*q), R, atol=1e-12)
+    with pytest.raises(InputError, match='unit quaternion'):
+        M.fast_R_from_q_xyzw(0.0, 0.0, 0.0, 1.1)
 
 
 def test_payload_forms_round_trip():

@@ -32,7 +32,6 @@ from typing import Any
 
 import numpy as np
 
-from lsmetro_ros.core.se3 import R_from_q_xyzw, make_transform
 from lsmetro_ros.errors import InputError
 from lsmetro_ros.io.pointcloud2 import cloud_array, fields_from_dtype
 
@@ -183,6 +182,20 @@ def fast_q_xyzw_from_R(R) -> tuple[float, float, float, float]:
     return x / n, y / n, z / n, w / n
 
 
+def fast_R_from_q_xyzw(x: float, y: float, z: float, w: float, *, tol: float = 1e-6
+                       ) -> np.ndarray:
+    """3x3 rotation of a unit quaternion (scalar math; as :func:`core.se3.R_from_q_xyzw`,
+    which a test checks).  A quaternion whose norm is off by more than ``tol`` is refused."""
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if not math.isfinite(n) or abs(n - 1.0) > tol:
+        raise InputError('q_xyzw', 'a finite unit quaternion', f'norm {n:.9g}')
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
 def _fill_pose(pose_msg, T) -> None:
     T = np.asarray(T, dtype=np.float64)
     if T.shape != (4, 4):
@@ -195,7 +208,10 @@ def _fill_pose(pose_msg, T) -> None:
 
 def _pose_T(pose_msg) -> np.ndarray:
     p, o = pose_msg.position, pose_msg.orientation
-    return make_transform(R_from_q_xyzw([o.x, o.y, o.z, o.w]), [p.x, p.y, p.z])
+    T = np.eye(4)
+    T[:3, :3] = fast_R_from_q_xyzw(float(o.x), float(o.y), float(o.z), float(o.w))
+    T[:3, 3] = (p.x, p.y, p.z)
+    return T
 
 
 def pose_to_msg(T_parent_child, covariance, *, frame_id: str, stamp_ns: int):
