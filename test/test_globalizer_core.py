@@ -74,7 +74,7 @@ def test_transform_matches_se3_and_passes_fields_through():
     T = _T()
     for precision, tol in (('f8', 1e-12), ('f4', 2e-6)):
         tr = G.CloudTransformer(h.fields, h.point_step, precision=precision, block=4096)
-        assert tr.out_step % 8 == 0
+        assert tr.out_step == (36 if precision == 'f8' else 24)   # packed, 4-byte multiple
         out = np.zeros(h.n_points * tr.out_step, dtype=np.uint8)
         assert tr.transform(memoryview(raw)[h.data_offset:], out, h.n_points, T)
         g = out.view(tr.output_dtype())

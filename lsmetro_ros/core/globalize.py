@@ -340,7 +340,7 @@ class CloudTransformer:
     sigma_z`` float32, m, standard deviations along the world axes;
     ``'covariance'``: ``cov_xx cov_xy cov_xz cov_yy cov_yz cov_zz`` float32, m^2); then
     every other input field, unchanged, each aligned to its element size; point_step padded
-    to a multiple of 8 so that float64 stays aligned.
+    to a multiple of 4 (the CDR data itself starts 4 mod 8, so 8 would align nothing).
 
     ``input_fields`` are :class:`FieldInfo` (or anything with name, offset, datatype,
     count) of an input that passed :func:`check_cloud`.
@@ -374,7 +374,7 @@ class CloudTransformer:
             out.append(FieldInfo(f.name, pos, f.datatype, f.count))
             segments.append([f.offset, pos, size * max(f.count, 1)])
             pos += size * max(f.count, 1)
-        self.out_step = pos + (-pos) % 8
+        self.out_step = pos + (-pos) % 4
         self.out_fields = out
         merged = []
         for seg in segments:      # merge fields adjacent in both layouts into one copy
