@@ -94,7 +94,10 @@ def sse_from_events(events, certificates: dict, *, T_world_station: dict,
                                     T_ics_scanner=T_ics_scanner,
                                     cov_ics_scanner=cov_ics_scanner)
     if not kept:
-        raise InputError('events', 'scans with spheres and ICS poses', 'none usable')
+        n_scans = sum(1 for e in events if ce._topic(e)[1] == '/scanner/points')
+        raise InputError('events', 'scans with fitted spheres and an ICS pose of a resting '
+                         'scanner', f'{n_scans} scans, {len(fits)} sphere fits, '
+                         f'{len(poses)} scans with a pose')
     labels = ce.label_by_reference(pw, reference, gate_m=gate_m)
     lab, fused, C = ce.fuse_spheres(pw, Cw, labels)
     where = {g: k for k, g in enumerate(lab)}
