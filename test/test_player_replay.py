@@ -264,3 +264,19 @@ def test_live_replay_through_globalizer_equals_offline(bagset, tmp_path):
                 p.terminate()
                 p.wait(timeout=10)
         lis.close()
+
+
+def test_restamp_shifts_header_and_scanner_info():
+    from lsmetro_ros.io.bag import typestore
+    from lsmetro_ros.nodes.player import _restamp
+
+    ts = typestore()
+    raw = G.pose_with_covariance_cdr(stamp_ns=5 * NS, frame_id='tracker_1', T=np.eye(4),
+                                     covariance=np.eye(6))
+    shifted = _restamp('geometry_msgs/msg/PoseWithCovarianceStamped', raw, 3 * NS + 7)
+    assert G.parse_pose_cdr(shifted)[0] == 8 * NS + 7 and shifted[12:] == raw[12:]
+    info = ts.serialize_cdr(ts.types['std_msgs/msg/String'](
+        data=json.dumps({'stamp_ns': 5 * NS, 'exposure_ns': 1})), 'std_msgs/msg/String')
+    d = json.loads(ts.deserialize_cdr(_restamp('std_msgs/msg/String', bytes(info), NS),
+                                      'std_msgs/msg/String').data)
+    assert d == {'stamp_ns': 6 * NS, 'exposure_ns': 1}

@@ -10,8 +10,9 @@ Parameters:
 * ``bag`` (str, required): the bag directory.
 * ``rate`` (float, 1.0): playback speed factor (2.0: twice as fast as recorded).
 * ``start_offset`` (float, 0.0 s): skip the first seconds of the bag (bag time).
-* ``loop`` (bool, false): start over at the end (``/clock`` then runs on: each lap is
-  shifted by the bag's duration, so that time never goes backwards).
+* ``loop`` (bool, false): start over at the end (``/clock`` then runs on: each lap's
+  ``header.stamp`` and ``/scanner/info`` ``stamp_ns`` are shifted by the bag's duration, so
+  that time never goes backwards).
 * ``topics`` (str[], all): replay only these topics.
 * ``publish_clock`` (bool, true), ``clock_period`` (float, 0.01 s wall): ``/clock`` ticks
   between messages.
@@ -163,12 +164,26 @@ class PlayerNode(Node):
 
 
 def _restamp(msgtype: str, data: bytes, shift_ns: int) -> bytes:
-    """The CDR bytes of a message whose ``header.stamp`` (first field) is shifted."""
+    """The CDR bytes of a message with its time shifted: ``header.stamp`` (the first field
+    of a stamped type), or the ``stamp_ns`` of a JSON ``std_msgs/String`` (``/scanner/info``)."""
+    import json
     import struct
 
     from lsmetro_ros.io.bag import typestore
 
-    fields = typestore().fielddefs.get(msgtype)
+    ts = typestore()
+    if msgtype == 'std_msgs/msg/String':
+        msg = ts.deserialize_cdr(data, msgtype)
+        try:
+            d = json.loads(msg.data)
+        except ValueError:
+            return data
+        if not isinstance(d, dict) or 'stamp_ns' not in d:
+            return data
+        d['stamp_ns'] = int(d['stamp_ns']) + shift_ns
+        return bytes(ts.serialize_cdr(ts.types[msgtype](data=json.dumps(d, sort_keys=True)),
+                                      msgtype))
+    fields = ts.fielddefs.get(msgtype)
     if not fields or fields[1][0][0] != 'header':
         return data
     sec, nsec = struct.unpack_from('<iI', data, 4)
