@@ -279,3 +279,12 @@ def test_a_gcp_seen_by_one_station_is_uncontrolled_not_an_outlier():
     assert m.size == 1
     assert np.all(res.redundancy[m] < 1e-6) and np.all(np.isnan(res.w[m]))
     assert not any(r['gcp'] == 15 for r in res.removed)
+
+
+def test_no_convergence_is_an_error_not_a_field():
+    from lsmetro_ros.errors import ConvergenceError
+
+    net = make_network(seed=3)
+    T0, X0 = _perturbed_start(net, dt=5e-3, dr=1e-3)
+    with pytest.raises(ConvergenceError, match='did not converge in 1 iterations'):
+        nw.adjust_bundle(net.obs, net.bars, T0, X0, max_iter=1)

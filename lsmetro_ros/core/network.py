@@ -41,7 +41,7 @@ from scipy.stats import norm as _norm
 
 from lsmetro_ros.core.registration import rigid_transform
 from lsmetro_ros.core.se3 import as_points, boxplus, invert, skew
-from lsmetro_ros.errors import DegenerateError, InputError
+from lsmetro_ros.errors import ConvergenceError, DegenerateError, InputError
 
 __all__ = [
     'spherical_from_cartesian', 'cartesian_from_spherical', 'spherical_jacobian',
@@ -607,9 +607,12 @@ def _adjust_once(obs, bars, T, X, *, bar_mode, robust, huber_k, max_iter, tol, g
             ds, dx = _constrained_step(system, X, bars)
         T, X = _apply_step(T, X, ds, dx, free)
         step = max(np.abs(ds).max(initial=0.0), np.abs(dx).max(initial=0.0))
+        if not np.isfinite(step):
+            raise ConvergenceError('network adjustment diverged (non-finite step)')
         if robust == 'huber':
-            _, v_new, _, _ = _build_system(T, X, obs, bars, w_obs, w_bar, free, gcp_names,
-                                           bars_as_obs=as_obs)
+            rae, _, _ = predict_observations(T, X, obs)
+            v_new = obs.rae - rae
+            v_new[:, 1:] = _wrap(v_new[:, 1:])
             rob_new = _huber(v_new / obs.sigma, huber_k)
             changed = np.abs(rob_new - rob).max() > 1e-3
             rob = rob_new
@@ -617,6 +620,10 @@ def _adjust_once(obs, bars, T, X, *, bar_mode, robust, huber_k, max_iter, tol, g
                 break
         elif step < 1e-9 or step < tol:
             break
+    else:
+        if step > 1e-7:
+            raise ConvergenceError(f'network adjustment did not converge in {max_iter} '
+                                   f'iterations (last step {step:.3g} m or rad)')
     system, v, vb, _ = _build_system(T, X, obs, bars, w_obs * rob, w_bar, free, gcp_names,
                                      bars_as_obs=as_obs)
     return _finish(system, T, X, obs, bars, v, vb, w_obs * rob, w_bar, free, it, bar_mode,
