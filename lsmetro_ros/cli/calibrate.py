@@ -78,6 +78,7 @@ def register(sub) -> None:
                    help='cap each scan at this many points (a seeded subset; faster)')
     s.add_argument('--json', action='store_true', help='print only the JSON summary')
     s.add_argument('--out', metavar='FILE', help='also write the summary JSON here')
+    s.add_argument('--quiet', action='store_true', help='no per-seed progress on stderr')
     s.set_defaults(func=run_study)
 
 
@@ -278,7 +279,7 @@ def study(scenario: str, seeds, *, methods=None, grid_spacing=None, max_points=N
 def run_study(args) -> int:
     from lsmetro_ros.io.fileio import write_json_atomic
 
-    say = _progress(args.json)
+    say = _progress(args.quiet)
     methods = args.methods.split(',') if args.methods else None
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     out = study(args.scenario, seeds, methods=methods, grid_spacing=args.grid_spacing,

@@ -233,8 +233,12 @@ def ransac_sphere(points, *, radius: float | None = None, radius_tolerance: floa
     r_eval = r if radius is None else np.full_like(r, radius)
     # score in chunks to bound memory
     best, best_count = 0, -1
+    pp = np.einsum('ni,ni->n', p, p)
     for k0 in range(0, c.shape[0], 64):
-        d = np.linalg.norm(p[None, :, :] - c[k0:k0 + 64, None, :], axis=2)
+        ck = c[k0:k0 + 64]
+        d2 = pp[None, :] - 2.0 * np.einsum('mi,ni->mn', ck, p) + np.einsum('mi,mi->m',
+                                                                           ck, ck)[:, None]
+        d = np.sqrt(np.maximum(d2, 0.0))
         cnt = np.sum(np.abs(d - r_eval[k0:k0 + 64, None]) < threshold, axis=1)
         j = int(np.argmax(cnt))
         if cnt[j] > best_count:
@@ -287,7 +291,7 @@ def fit_spheres(points, *, nominal_radius: float, known_radius: bool = False,
                 remove_planes: bool = True, max_planes: int = 3,
                 plane_iterations: int = 2000, plane_subsample: int = 4000,
                 cluster_eps: float | None = None, min_cluster_points: int = 30,
-                ransac_threshold: float | None = None, ransac_iterations: int = 300,
+                ransac_threshold: float | None = None, ransac_iterations: int = 120,
                 min_inliers: int = 50, sigma: float | None = None,
                 expected: int | None = None, seed: int = 0,
                 diagnostics: list | None = None) -> list[SphereFit]:
