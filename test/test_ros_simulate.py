@@ -118,7 +118,9 @@ def test_simulate_values_equal_the_cell_events(bag_dir, cell):
     assert set(got) == set(want)
     for topic, rows in want.items():
         assert got[topic] == rows, topic
-    # the receive time of a headerless message is near its event time (1 s clock ticks)
+    # read_payloads gives /scanner/info its stamp_ns; its bag time (receive time) is near
+    stamps = [t for t, _, _ in B.read_payloads(bag_dir, topics=['/scanner/info'])]
+    assert stamps == [e.t_ns for e in _expected_events(cell) if e.topic == '/scanner/info']
     stamps = [t for _, topic, t, _ in B.read_raw(bag_dir, topics=['/scanner/info'])]
     events = [e.t_ns for e in _expected_events(cell) if e.topic == '/scanner/info']
     assert len(stamps) == len(events)

@@ -187,8 +187,9 @@ def read_payloads(bag_dir, topics: Iterable[str] | None = None
                   ) -> Iterator[tuple[int, str, Any]]:
     """``(t_ns, topic, payload)`` in the sim-event form of io/messages.py.
 
-    ``t_ns`` is the message's ``header.stamp`` where it has one (the measurement time), else
-    the bag timestamp.  ``/diagnostics`` and types without a payload form are skipped.
+    ``t_ns`` is the message's ``header.stamp`` where it has one (the measurement time), the
+    ``stamp_ns`` of a JSON String payload that carries one (``/scanner/info``), else the bag
+    timestamp.  ``/diagnostics`` and types without a payload form are skipped.
     """
     ts = typestore()
     for topic, msgtype, t_ns, data in read_raw(bag_dir, topics):
@@ -200,6 +201,9 @@ def read_payloads(bag_dir, topics: Iterable[str] | None = None
         except InputError:
             continue
         stamp = M.header_stamp_ns(msg)
+        if stamp is None and isinstance(payload, dict) and isinstance(payload.get('stamp_ns'),
+                                                                      int):
+            stamp = payload['stamp_ns']
         yield (t_ns if stamp is None else stamp), topic, payload
 
 
