@@ -46,7 +46,7 @@ from lsmetro_ros.core import network as nw
 from lsmetro_ros.core.fusion import fuse_points
 from lsmetro_ros.core.registration import rigid_transform, umeyama
 from lsmetro_ros.core.se3 import boxminus, invert, skew, transform_points
-from lsmetro_ros.errors import DegenerateError, FileFormatError, InputError
+from lsmetro_ros.errors import ConvergenceError, DegenerateError, FileFormatError, InputError
 
 METHODS = ('lsmetro', 'rlshs', 'single-constraint', 'best-fit')
 DATUMS = ('station1', 'free')
@@ -624,6 +624,10 @@ def _range_adjust(meas, keep, bars, T0, X0, CX0=None, *, max_iter=20):
         X += dx[3 * S:].reshape(N, 3)
         if np.abs(dx).max() < 1e-10:
             break
+    else:
+        if not np.abs(dx).max() < 1e-7:
+            raise ConvergenceError(f'range adjustment (rlshs) did not converge in {max_iter} '
+                                   f'iterations (last step {np.abs(dx).max():.3g} m)')
     d = X[g] - c[st]
     v = np.linalg.norm(d, axis=1) - l
     G = E.copy()
