@@ -11,16 +11,16 @@ Experiment I on ``igps-cal`` (per seed):
 * **Table 2 (calibration error, eq. 13)**: the sphere centre probed by the tracker's SMR
   (eq. 4) against the centre fitted in each scan, mapped by ``T_tracker_igps @ T_igps_ics(t)
   @ T_ics_scanner``; max / mean / std over the scans.  Needs the M-A / M-B calibrations
-  (core/calibration.calibrate_igps); until those are available the row reports the chain
-  with the *true* ``T_ics_scanner`` (the floor set by the iGPS and the scans) and the M-A /
-  M-B rows say "not available".
+  (core/calibration.calibrate_igps on the same run: evaluated in-sample, the board stays
+  where it was calibrated) and the chain with the *true* ``T_ics_scanner`` (the floor set by
+  the iGPS and the scans, with one i5IS epoch per scan and with the epochs fused).
 
 Experiments II-III (Tables 3-6) run on ``config/verify/scenarios/igps-exp2.yaml``: the
 board at 5.5 m and 12.6 m from the tracker on one line, every sphere probed by the SMR (the
 LT reference), the board scanned twice at each position (Experiment II: the 16 distances
 A-A' ... D-D', unit minus LT) and sphere A from 4 postures at each (Experiment III: 16
-posture combinations).  The M-A / M-B rows need those calibrations; until then the chain
-floor with the true ``T_ics_scanner`` is reported.  Table 7 compares the paper's own
+posture combinations), with the M-A / M-B / lsmetro calibrations of the seed's igps-cal
+run and the chain floor with the true ``T_ics_scanner``.  Table 7 compares the paper's own
 numbers with other methods; our rows for it are the Experiment I-III numbers above.
 """
 from __future__ import annotations
@@ -318,7 +318,10 @@ def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 
     out['notes'] += notes
     out['calibrations'] = {k: v[1] for k, v in cals.items()}
     for lab, (T_cal, _) in cals.items():
-        mode = 'dwell' if lab == 'lsmetro' else 'nearest'
+        # a static measurement: the unit's i5IS epochs of the resting robot averaged (as
+        # core/calibration's paper error does); the methods differ by their calibration
+        # and alignment only
+        mode = 'dwell'
         al_lab = 'lsmetro' if lab == 'lsmetro' else 'paper'
         out[f'sphere_{lab}'] = sphere_errors(
             cell, events, T_tracker_igps=al[al_lab]['T_tracker_igps'], T_ics_scanner=T_cal,
@@ -335,7 +338,7 @@ def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 
                 c2, ev2, T_tracker_igps=al2[lab]['T_tracker_igps'], T_ics_scanner=T_true2,
                 pose_mode=mode)
         for lab, (T_cal, _) in cals.items():
-            mode = 'dwell' if lab == 'lsmetro' else 'nearest'
+            mode = 'dwell'
             al_lab = 'lsmetro' if lab == 'lsmetro' else 'paper'
             out[f'exp23_cal_{lab}'] = experiments_2_3(
                 c2, ev2, T_tracker_igps=al2[al_lab]['T_tracker_igps'], T_ics_scanner=T_cal,
@@ -387,8 +390,11 @@ def rows_from_runs(runs) -> list[cm.Row]:
                     continue
                 rows.append(cm.Row(PAPER, f'{table} {meth} error {stat}', pv,
                                    st[stat] * 1e3, None if ls is None else ls[stat] * 1e3,
-                                   None, note='lsmetro column: lsmetro calibration, fused '
-                                              'iGPS epochs', detail={'n': st['n']}))
+                                   None, note='paper column: the M-A / M-B calibration with '
+                                              'best-fit alignment; lsmetro column: lsmetro '
+                                              'calibration, weighted alignment; i5IS epochs '
+                                              'of the resting robot fused in both',
+                                   detail={'n': st['n']}))
     if floor.size and floor_p.size:
         st, sp = vf.error_statistics(floor), vf.error_statistics(floor_p)
         for stat in ('max', 'avg', 'std'):
