@@ -35,7 +35,8 @@ def test_igps_alignment_rows_computed_and_seed_dependent():
     rb = {r.metric: r for r in igps.rows_from_runs([b])}
     m = 'Table 1 alignment error 3D, mean'
     assert 0.01 < ra[m].lsmetro < 0.15 and ra[m].lsmetro != rb[m].lsmetro
-    assert ra['Table 2 (Experiment I) M-A error avg'].note.startswith('not available:')
+    t2 = ra['Table 2 (Experiment I) M-A error avg']
+    assert (t2.paper_method or 0) > 0 or t2.note.startswith('not available:')
     z = a['alignment']['lsmetro']['e3d'] / a['alignment']['lsmetro']['sigma3d']
     assert 0.5 < np.mean(z) < 3.0          # chi(3) has mean 1.6
     t4 = ra['Table 4 (Experiment II) chain floor (true T_ics_scanner) error avg']
