@@ -340,6 +340,18 @@ def _settled_intervals(events):
     return out
 
 
+def _interval_finder(intervals):
+    """``f(t)``: the index of the interval [t0, t1) holding ``t``, or None."""
+    starts = np.array([a for a, _ in intervals], dtype=np.int64)
+    ends = np.array([b for _, b in intervals], dtype=np.int64)
+
+    def find(t):
+        k = int(np.searchsorted(starts, t, side='right')) - 1
+        return k if k >= 0 and t < ends[k] else None
+
+    return find
+
+
 def match_to_nominal(points, nominal: dict, *, tol: float = 3e-4):
     """All assignments of measured centres (N, 3) to nominal ids consistent with a rigid
     motion: list of ``(ids (N,) array, rms m)``, best first.
@@ -405,13 +417,7 @@ def mnct_data_from_events(events, certificates: dict, *, min_inliers: int = 200,
         raise InputError('certificates', 'rig.ics_nests with >= 3 nests', len(ics_nom))
     ms = float(mnct.get('distance_sigma_m', 1e-6)) / np.sqrt(2.0)
     isg = float(rig.get('distance_sigma_m', 1e-6)) / np.sqrt(2.0)
-    settled = _settled_intervals(events)
-
-    def interval(t):
-        for n, (a, b) in enumerate(settled):
-            if a <= t < b:
-                return n
-        return None
+    interval = _interval_finder(_settled_intervals(events))
 
     mnct_obs: dict = {}
     ics_obs: dict = {}
@@ -882,13 +888,7 @@ def igps_data_from_events(events, certificates: dict, *, smr_radius: float = 0.0
     rec_nom = {int(r['id']): np.asarray(r['xyz'], float) for r in rig.get('igps_receivers', [])}
     if len(rec_nom) < 3:
         raise InputError('certificates', 'rig.igps_receivers with >= 3 receivers', len(rec_nom))
-    settled = _settled_intervals(events)
-
-    def interval(t):
-        for n, (a, b) in enumerate(settled):
-            if a <= t < b:
-                return n
-        return None
+    interval = _interval_finder(_settled_intervals(events))
 
     rec: dict = {}
     mon_igps: dict = {}

@@ -17,6 +17,21 @@ from lsmetro_ros.core.se3 import as_points, boxplus, make_transform
 from lsmetro_ros.errors import DegenerateError, InputError
 
 
+def _gate(points_b, points_a, weights):
+    """The shared input gate: (N, 3) points in both frames, N >= 3, weights summing to 1."""
+    pb = as_points(points_b, 'points_b')
+    pa = as_points(points_a, 'points_a')
+    if pb.shape != pa.shape:
+        raise InputError('points_a', f'the shape of points_b {pb.shape}', pa.shape)
+    n = pb.shape[0]
+    if n < 3:
+        raise DegenerateError(f'registration needs at least 3 common points, got {n}')
+    w = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64).reshape(n)
+    if np.any(w < 0) or w.sum() <= 0:
+        raise InputError('weights', 'non-negative weights with a positive sum', w)
+    return pb, pa, w / w.sum()
+
+
 def umeyama(points_b, points_a, *, with_scale: bool = False, weights=None):
     """Find ``(s, R, t)`` minimising ``sum w_i |points_a_i - (s R points_b_i + t)|^2``.
 
@@ -34,17 +49,7 @@ def umeyama(points_b, points_a, *, with_scale: bool = False, weights=None):
 
     Raises ``DegenerateError`` when fewer than 3 points or the points are collinear.
     """
-    pb = as_points(points_b, 'points_b')
-    pa = as_points(points_a, 'points_a')
-    if pb.shape != pa.shape:
-        raise InputError('points_a', f'the shape of points_b {pb.shape}', pa.shape)
-    n = pb.shape[0]
-    if n < 3:
-        raise DegenerateError(f'registration needs at least 3 common points, got {n}')
-    w = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64).reshape(n)
-    if np.any(w < 0) or w.sum() <= 0:
-        raise InputError('weights', 'non-negative weights with a positive sum', w)
-    w = w / w.sum()
+    pb, pa, w = _gate(points_b, points_a, weights)
     mb = w @ pb
     ma = w @ pa
     qb = pb - mb
@@ -81,17 +86,7 @@ def horn(points_b, points_a, *, with_scale: bool = False, weights=None):
     The scale (``with_scale``) is the symmetric-free form ``sum w q_a.R q_b / sum w |q_b|^2``
     that makes it identical to Umeyama's.
     """
-    pb = as_points(points_b, 'points_b')
-    pa = as_points(points_a, 'points_a')
-    if pb.shape != pa.shape:
-        raise InputError('points_a', f'the shape of points_b {pb.shape}', pa.shape)
-    n = pb.shape[0]
-    if n < 3:
-        raise DegenerateError(f'registration needs at least 3 common points, got {n}')
-    w = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64).reshape(n)
-    if np.any(w < 0) or w.sum() <= 0:
-        raise InputError('weights', 'non-negative weights with a positive sum', w)
-    w = w / w.sum()
+    pb, pa, w = _gate(points_b, points_a, weights)
     mb, ma = w @ pb, w @ pa
     qb, qa = pb - mb, pa - ma
     sv_b = np.linalg.svd(qb * np.sqrt(w)[:, None], compute_uv=False)
