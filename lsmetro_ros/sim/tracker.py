@@ -22,6 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lsmetro_ros.core.network import (
+    cartesian_covariance,
+    cartesian_from_spherical,
+    spherical_from_cartesian,
+)
 from lsmetro_ros.core.registration import umeyama
 from lsmetro_ros.core.se3 import make_transform
 from lsmetro_ros.sim.scenario import InstrumentSpec, _Reader, instrument_spec
@@ -34,31 +39,6 @@ MEASUREMENT_FIELDS = (
                           'cov_yy', 'cov_yz', 'cov_zz', 'sigma_range', 'sigma_az',
                           'sigma_el')]
     + [('target_id', 'u4'), ('station', 'u4'), ('kind', 'u1')])
-
-
-def cartesian_from_spherical(r, az, el) -> np.ndarray:
-    """(N, 3) Cartesian points from range (m), azimuth and elevation (rad)."""
-    r, az, el = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (r, az, el)))
-    ce = np.cos(el)
-    return np.stack([r * ce * np.cos(az), r * ce * np.sin(az), r * np.sin(el)], axis=-1)
-
-
-def spherical_from_cartesian(points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Range (m), azimuth, elevation (rad) of (N, 3) points in the station frame."""
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    r = np.linalg.norm(p, axis=1)
-    return r, np.arctan2(p[:, 1], p[:, 0]), np.arcsin(np.clip(p[:, 2] / r, -1.0, 1.0))
-
-
-def spherical_jacobian(r, az, el) -> np.ndarray:
-    """(N, 3, 3) d(x, y, z) / d(r, az, el)."""
-    r, az, el = (np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (r, az, el))
-    ca, sa, ce, se = np.cos(az), np.sin(az), np.cos(el), np.sin(el)
-    J = np.empty(r.shape + (3, 3))
-    J[:, 0] = np.stack([ce * ca, -r * ce * sa, -r * se * ca], axis=-1)
-    J[:, 1] = np.stack([ce * sa, r * ce * ca, -r * se * sa], axis=-1)
-    J[:, 2] = np.stack([se, np.zeros_like(r), r * ce], axis=-1)
-    return J
 
 
 @dataclass
@@ -126,7 +106,7 @@ class LaserTracker:
 
     def in_range(self, points_tracker) -> np.ndarray:
         """(N,) bool: range within the limits and elevation inside the head's tilt range."""
-        r, _, el = spherical_from_cartesian(points_tracker)
+        r, _, el = spherical_from_cartesian(points_tracker).T
         return (r >= self.noise.min_range) & (r <= self.noise.max_range) & \
             (np.abs(el) <= self.noise.max_elevation)
 
@@ -140,18 +120,15 @@ class LaserTracker:
         """
         p = np.asarray(points_tracker, dtype=np.float64).reshape(-1, 3)
         n = p.shape[0]
-        r0, az0, el0 = spherical_from_cartesian(p)
+        r0, az0, el0 = spherical_from_cartesian(p).T
         s_r, s_a = self.noise.sigmas(r0)
         r = r0 + s_r * rng.standard_normal(n)
         az = az0 + s_a * rng.standard_normal(n)
         el = el0 + s_a * rng.standard_normal(n)
         if gross is not None:
             r = r + np.asarray(gross, dtype=np.float64).reshape(n)
-        xyz = cartesian_from_spherical(r, az, el)
-        J = spherical_jacobian(r, az, el)
-        S = np.zeros((n, 3, 3))
-        S[:, 0, 0], S[:, 1, 1], S[:, 2, 2] = s_r ** 2, s_a ** 2, s_a ** 2
-        C = J @ S @ np.transpose(J, (0, 2, 1))
+        xyz = cartesian_from_spherical(np.stack([r, az, el], axis=1))
+        C = cartesian_covariance(xyz, np.stack(np.broadcast_arrays(s_r, s_a, s_a), axis=1))
         out = {'x': xyz[:, 0], 'y': xyz[:, 1], 'z': xyz[:, 2], 'range': r, 'az': az,
                'el': el, 'cov_xx': C[:, 0, 0], 'cov_xy': C[:, 0, 1], 'cov_xz': C[:, 0, 2],
                'cov_yy': C[:, 1, 1], 'cov_yz': C[:, 1, 2], 'cov_zz': C[:, 2, 2],
