@@ -29,7 +29,6 @@ import numpy as np
 from rclpy.node import Node
 
 from lsmetro_ros.core.feature_map import FeatureMap, common_pose_covariance, fit_cloud_features
-from lsmetro_ros.core.se3 import q_xyzw_from_R
 from lsmetro_ros.errors import LsmetroError
 from lsmetro_ros.nodes import _common as C
 
@@ -48,8 +47,6 @@ DEFAULTS = {
     'marker_scale': 50.0,
 }
 
-_COV = ('cov_xx', 'cov_xy', 'cov_xz', 'cov_yy', 'cov_yz', 'cov_zz')
-_IDX = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 
 
 class FeatureNode(Node):
@@ -162,27 +159,13 @@ class FeatureNode(Node):
         self.pub_markers.publish(self._markers(stamp))
 
     def _markers(self, stamp):
-        from visualization_msgs.msg import Marker, MarkerArray
+        from lsmetro_ros.io.markers import ellipsoid_markers
 
-        out = MarkerArray()
-        k = float(self.p['marker_scale'])
-        for f in self.map.features():
-            w, V = np.linalg.eigh(f.cov)
-            if np.linalg.det(V) < 0:
-                V[:, 0] = -V[:, 0]
-            m = Marker()
-            m.header.frame_id = self.p['world_frame']
-            m.header.stamp = stamp
-            m.ns, m.id, m.type, m.action = f.kind, int(f.feature_id), Marker.SPHERE, Marker.ADD
-            m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in f.centre)
-            q = q_xyzw_from_R(V)
-            m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, \
-                m.pose.orientation.w = (float(v) for v in q)
-            m.scale.x, m.scale.y, m.scale.z = (float(6 * k * np.sqrt(max(v, 0))) for v in w)
-            m.color.r, m.color.g, m.color.b, m.color.a = (
-                (1.0, 0.4, 0.1, 0.8) if f.kind == 'sphere' else (0.1, 0.6, 1.0, 0.8))
-            out.markers.append(m)
-        return out
+        items = [(f.kind, f.feature_id, f.centre, f.cov,
+                  (1.0, 0.4, 0.1, 0.8) if f.kind == 'sphere' else (0.1, 0.6, 1.0, 0.8))
+                 for f in self.map.features()]
+        return ellipsoid_markers(items, frame_id=self.p['world_frame'], stamp=stamp,
+                                 scale=float(self.p['marker_scale']))
 
     def _publish_diag(self) -> None:
         self.diag.values.update(features=len(self.map), clouds=self.processed)
@@ -192,15 +175,13 @@ class FeatureNode(Node):
 
 def features_array(features) -> np.ndarray:
     """Structured array (the /features/* PointCloud2 layout) of fused features."""
-    dt = np.dtype([('x', 'f8'), ('y', 'f8'), ('z', 'f8')] + [(c, 'f8') for c in _COV]
-                  + [('radius', 'f8'), ('n_obs', 'u4'), ('feature_id', 'u4')])
-    arr = np.zeros(len(features), dtype=dt)
-    for i, f in enumerate(features):
-        arr['x'][i], arr['y'][i], arr['z'][i] = f.centre
-        for name, (a, b) in zip(_COV, _IDX, strict=True):
-            arr[name][i] = f.cov[a, b]
-        arr['radius'][i], arr['n_obs'][i], arr['feature_id'][i] = f.radius, f.n_obs, f.feature_id
-    return arr
+    from lsmetro_ros.io.markers import points_with_covariance
+
+    return points_with_covariance(
+        [f.centre for f in features], np.array([f.cov for f in features]).reshape(-1, 3, 3),
+        {'radius': ('f8', [f.radius for f in features]),
+         'n_obs': ('u4', [f.n_obs for f in features]),
+         'feature_id': ('u4', [f.feature_id for f in features])})
 
 
 def main(args=None) -> None:

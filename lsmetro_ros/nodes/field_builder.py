@@ -54,8 +54,6 @@ DEFAULTS = {
     'marker_scale': 50.0,
 }
 
-_COV = ('cov_xx', 'cov_xy', 'cov_xz', 'cov_yy', 'cov_yz', 'cov_zz')
-_IDX = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 
 
 class FieldBuilder(Node):
@@ -218,31 +216,14 @@ class FieldBuilder(Node):
         self.get_logger().info(f'field published and written to {self.p["field_file"]}')
 
     def _markers(self, fld, names, stamp):
-        from visualization_msgs.msg import Marker, MarkerArray
+        from lsmetro_ros.io.markers import ellipsoid_markers
 
-        out = MarkerArray()
-        k = float(self.p['marker_scale'])
-        items = [('gcps', int(i), x, c) for i, (x, c) in sorted(fld.gcps.items())]
-        items += [('stations', n_, fld.T_world(n)[:3, 3], fld.stations[n].covariance[:3, :3])
-                  for n_, n in enumerate(names, start=1)]
-        for ns, mid, x, cov in items:
-            w, V = np.linalg.eigh(np.asarray(cov))
-            if np.linalg.det(V) < 0:
-                V[:, 0] = -V[:, 0]
-            m = Marker()
-            m.header.frame_id = self.p['world_frame']
-            m.header.stamp = stamp
-            m.ns, m.id, m.type, m.action = ns, int(mid), Marker.SPHERE, Marker.ADD
-            m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in x)
-            q = q_xyzw_from_R(V)
-            m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, \
-                m.pose.orientation.w = (float(v) for v in q)
-            m.scale.x, m.scale.y, m.scale.z = (max(float(6 * k * np.sqrt(max(v, 0))), 1e-4)
-                                               for v in w)
-            m.color.r, m.color.g, m.color.b, m.color.a = (
-                (0.2, 0.8, 0.2, 0.8) if ns == 'gcps' else (0.9, 0.2, 0.2, 0.8))
-            out.markers.append(m)
-        return out
+        items = [('gcps', int(i), x, c, (0.2, 0.8, 0.2, 0.8))
+                 for i, (x, c) in sorted(fld.gcps.items())]
+        items += [('stations', n_, fld.T_world(n)[:3, 3], fld.stations[n].covariance[:3, :3],
+                   (0.9, 0.2, 0.2, 0.8)) for n_, n in enumerate(names, start=1)]
+        return ellipsoid_markers(items, frame_id=self.p['world_frame'], stamp=stamp,
+                                 scale=float(self.p['marker_scale']))
 
     def _publish_diag(self) -> None:
         self.diag.publish()
@@ -250,16 +231,12 @@ class FieldBuilder(Node):
 
 def gcps_array(fld) -> np.ndarray:
     """Structured array of the ``/field/gcps`` PointCloud2 layout from a Field."""
-    dt = np.dtype([('x', 'f8'), ('y', 'f8'), ('z', 'f8')] + [(c, 'f8') for c in _COV]
-                  + [('gcp_id', 'u4')])
+    from lsmetro_ros.io.markers import points_with_covariance
+
     items = sorted(fld.gcps.items())
-    arr = np.zeros(len(items), dtype=dt)
-    for n, (i, (x, cov)) in enumerate(items):
-        arr['x'][n], arr['y'][n], arr['z'][n] = x
-        for name, (a, b) in zip(_COV, _IDX, strict=True):
-            arr[name][n] = cov[a, b]
-        arr['gcp_id'][n] = i
-    return arr
+    return points_with_covariance(
+        [x for _, (x, _) in items], np.array([c for _, (_, c) in items]).reshape(-1, 3, 3),
+        {'gcp_id': ('u4', [i for i, _ in items])})
 
 
 def main(args=None) -> None:
