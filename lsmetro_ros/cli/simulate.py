@@ -212,14 +212,19 @@ def _run_graph(cell, out: Path, *, scenario, seed, rate, end_time, max_points, g
         log(f'simulate: {total} messages expected on {len(expected)} topics, '
             f'{stop_ns / 1e9:.2f} s of sim time at {rate:g}x')
 
-        # discovery: the recorder subscribed to every topic and matched every publisher
+        # discovery: the recorder subscribed to every expected topic and its readers matched
+        # a writer; every writer matched every reader the graph knows of (/clock also has
+        # the nodes' time-source readers, so 'at least one' would not be enough)
         pubs = [(topic, pub) for n in instruments for topic, pub in n.pubs.items()]
         pubs.append(('/clock', clock._pub))
         t0 = time.monotonic()
         while True:
             executor.spin_once(timeout_sec=0.05)
             recorder.discover()
-            missing = [t for t, p in pubs if p.get_subscription_count() < 1]
+            missing = [t for t in expected if recorder._subs.get(t) is None
+                       or recorder._subs[t].get_publisher_count() < 1]
+            missing += [t for t, p in pubs
+                        if p.get_subscription_count() < max(1, clock.count_subscribers(t))]
             if not missing:
                 break
             if time.monotonic() - t0 > timeout_s:
@@ -257,7 +262,9 @@ def _run_graph(cell, out: Path, *, scenario, seed, rate, end_time, max_points, g
             if now - last_change > timeout_s:
                 short = {t: f'{counts.get(t, 0)}/{n}' for t, n in expected.items()
                          if counts.get(t, 0) < n}
-                raise SimulationError(f'no message for {timeout_s} s; still missing: {short}')
+                lost = f'; lost by the middleware: {recorder.lost}' if recorder.lost else ''
+                raise SimulationError(f'no message for {timeout_s} s; still missing: {short}'
+                                      f'{lost}')
             if now - last_progress > 1.0:
                 last_progress = now
                 sim_s = clock.tick_ns(max(clock.next_tick - 1, 0)) / 1e9
@@ -273,6 +280,9 @@ def _run_graph(cell, out: Path, *, scenario, seed, rate, end_time, max_points, g
         extra = {t: counts.get(t, 0) - n for t, n in expected.items() if counts.get(t, 0) > n}
         if extra:
             raise SimulationError(f'more messages than expected (duplicates?): {extra}')
+        if recorder.lost:
+            log(f'simulate: the middleware reported lost messages (recovered?): '
+                f'{recorder.lost}')
         log(f'simulate: {sum(counts.values())} messages recorded in {wall_s:.1f} s')
         sim_s = stop_ns / 1e9
         return {'bag': str(out), 'scenario': str(scenario), 'seed': int(seed),

@@ -17,6 +17,9 @@ Parameters (config/params/recorder.yaml):
 * ``compression`` (str, ``'zstd'``): MCAP chunk compression, ``'zstd'`` or ``'none'``.
 * ``depth`` (int, 1000): subscription queue depth.
 * ``discovery_period`` (float, 0.5 s wall): how often new topics are looked for.
+
+``/diagnostics``: the count per topic and, when the middleware reports lost messages
+(a subscriber that fell more than ``depth`` behind), ``lost <topic>`` counters and level WARN.
 """
 from __future__ import annotations
 
@@ -24,6 +27,7 @@ import struct
 
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy
@@ -95,8 +99,19 @@ class RecorderNode(Node):
             self._stamped[topic] = self.use_header and _starts_with_stamp(self._ts, msgtype)
             self._subs[topic] = self.create_subscription(
                 message_class(msgtype), topic, self._callback(topic),
-                C.qos_subscriber(self.depth, transient_local=transient), raw=True)
+                C.qos_subscriber(self.depth, transient_local=transient), raw=True,
+                event_callbacks=SubscriptionEventCallbacks(message_lost=self._lost(topic)))
             self.get_logger().info(f'recording {topic} [{msgtype}]')
+
+    def _lost(self, topic: str):
+        def cb(info) -> None:
+            n = int(info.total_count_change)
+            self.diag.count(f'lost {topic}', n)
+            self.diag.set(C.Diagnostics.WARN, f'messages lost on {topic}')
+            self.get_logger().warning(f'{topic}: {n} message(s) lost by the middleware '
+                                      f'({info.total_count} in all)')
+
+        return cb
 
     def _callback(self, topic: str):
         stamped = self._stamped[topic]
@@ -112,9 +127,15 @@ class RecorderNode(Node):
 
         return cb
 
+    @property
+    def lost(self) -> dict[str, int]:
+        """Messages the middleware reported lost, per topic (message_lost events)."""
+        return {k[5:]: v for k, v in self.diag.counters.items() if k.startswith('lost ')}
+
     def _publish_diag(self) -> None:
         self.diag.values.update({f'count {t}': n for t, n in self.writer.counts.items()})
-        self.diag.set(C.Diagnostics.OK, f'{sum(self.writer.counts.values())} messages')
+        if not self.lost:
+            self.diag.set(C.Diagnostics.OK, f'{sum(self.writer.counts.values())} messages')
         self.diag.publish()
 
     def drain(self, *, quiet_s: float = 0.3, max_s: float = 3.0) -> int:
