@@ -158,6 +158,7 @@ def _run_graph(cell, out: Path, *, scenario, seed, rate, end_time, max_points, g
     from rclpy.context import Context
     from rclpy.parameter import Parameter
 
+    from lsmetro_ros.nodes._common import MEASUREMENT_DEPTH as C_DEPTH
     from lsmetro_ros.nodes.agv_robot import AgvRobotNode
     from lsmetro_ros.nodes.igps import IgpsNode
     from lsmetro_ros.nodes.laser_tracker import LaserTrackerNode
@@ -194,6 +195,17 @@ def _run_graph(cell, out: Path, *, scenario, seed, rate, end_time, max_points, g
             plan_ns = min(plan_ns, int(end_time * 1e9)) if plan_ns else int(end_time * 1e9)
         period = float(clock_period or 0.1)
         period_ns = int(round(period * 1e9))
+        # one tick must not publish more than a queue holds on any topic
+        per_tick: dict[tuple[str, int], int] = {}
+        for node in instruments:
+            for t_ns, topic, _ in node.events:
+                key = (topic, -(-t_ns // period_ns))
+                per_tick[key] = per_tick.get(key, 0) + 1
+        worst = max(per_tick.items(), key=lambda kv: kv[1], default=(('', 0), 0))
+        if worst[1] > C_DEPTH // 2:
+            raise InputError('--clock-period', f'ticks short enough that one tick publishes at '
+                             f'most {C_DEPTH // 2} messages per topic',
+                             f'{period} s ({worst[1]} on {worst[0][0]})')
         stop_ns = max(last_ns, plan_ns)
         stop_ns = -(-stop_ns // period_ns) * period_ns
         clock = SimClockNode(context=context, parameter_overrides=P(
