@@ -213,3 +213,17 @@ def test_no_positions_refused():
         mnct_data_from_events([], cert)
     with pytest.raises(InputError, match='MNCT artifact'):
         mnct_data_from_events([], {'artifacts': {}})
+
+
+def test_reduced_form_of_the_study_targets(mnct_run):
+    """Reduced form of test_calib_study (one seed): ours has the smallest paper measure and
+    a CRLB-sized error; the 20-seed orders are asserted there."""
+    data, truth = mnct_run
+    reps = {m: calibrate(m, data, truth=truth).report
+            for m in ('conventional', 'rlshs-mnct', 'lsmetro')}
+    ls = reps['lsmetro']
+    for m in ('conventional', 'rlshs-mnct'):
+        assert ls['calibration_error_mm']['mean'] < reps[m]['calibration_error_mm']['mean']
+        assert reps[m]['calibration_error_mm']['mean'] > reps[m]['true_calibration_error_mm'] \
+            * 0.5
+    assert ls['crlb_ratio'] < 2.5

@@ -1,0 +1,38 @@
+"""Issue 5's targets over 20 seeds (slow: `make test-full`), and their reduced form on one
+seed of the simulated cells (default run: the module fixtures of the method tests)."""
+import pytest
+
+from lsmetro_ros.cli.calibrate import study
+
+
+@pytest.mark.slow
+def test_rlshs_mnct_targets_over_20_seeds():
+    out = study('rlshs-mnct', range(20))
+    m = out['methods']
+    assert not out['failures']
+    # the paper's order and size (Fig. 11), each within a factor of 2
+    assert m['conventional']['within_2x_of_paper'] and m['rlshs-mnct']['within_2x_of_paper']
+    assert m['rlshs-mnct']['calibration_error_mm']['mean'] < \
+        m['conventional']['calibration_error_mm']['mean']
+    # ours: better than both on the paper's measure and on the rotation against truth,
+    # efficient (translation against truth: within 5 % of the best, see docs/calibration.md)
+    for other in ('conventional', 'rlshs-mnct'):
+        assert out['lsmetro_better_than'][other]['calibration_error']
+        assert out['lsmetro_better_than'][other]['rotation_error']
+        assert m['lsmetro']['translation_error_mm']['rms'] < \
+            1.05 * m[other]['translation_error_mm']['rms']
+    assert m['lsmetro']['crlb_ratio'] <= 1.10
+
+
+@pytest.mark.slow
+def test_igps_cal_targets_over_20_seeds():
+    out = study('igps-cal', range(20))
+    m = out['methods']
+    # Table 2's order: M-A (with a tracker) better than M-B
+    assert m['igps-tracker']['calibration_error_mm']['mean'] < \
+        m['igps-no-tracker']['calibration_error_mm']['mean']
+    # ours improves on both against truth and is efficient
+    for other in ('igps-tracker', 'igps-no-tracker'):
+        assert out['lsmetro_better_than'][other]['translation_error']
+        assert out['lsmetro_better_than'][other]['rotation_error']
+    assert m['lsmetro']['crlb_ratio'] <= 1.10
