@@ -14,20 +14,20 @@ def run():
     cell = Cell(cm.reduced_scenario('rlshs-sse', stations=3), seed=5, grid_spacing_m=6e-4,
                 tracker_noise_scale=4.0)
     events = cell.events()
-    fits = ce.fit_scans(events, nominal_radius=0.0127, sigma=1.25e-5)
+    fits = ce.fit_scans(events, nominal_radius=0.0127, sigma=1.25e-5, plate=True)
     truth = {i: np.asarray(r['xyz']) for i, r in cell.targets.items()
              if r['type'] == 'ceramic_sphere'}
     return cell, events, fits, truth
 
 
-def _sse(run, events=None, mode='dwell'):
+def _sse(run, events=None, mode='dwell', plate_aid=None):
     cell, ev, fits, truth = run
     fld, cal = cell.true_field(), cell.true_calibration()
     return sse.sse_from_events(events or ev, cell.certificates(),
                                T_world_station=cm.station_poses(fld),
                                T_ics_scanner=cal.T_ics_scanner, cov_ics_scanner=cal.covariance,
                                reference=truth, pose_mode=mode, fits=fits, truth=truth,
-                               gate_m=0.02)
+                               gate_m=0.02, plate_aid=plate_aid)
 
 
 def test_sse_rows_sigmas_and_consistency(run):
@@ -54,3 +54,14 @@ def test_understated_pose_covariance_fails_the_chi2(run):
 
     o = _sse(run, events=[shrink(e) for e in ev])
     assert not o.test['passed'] and o.test['statistic'] > o.test['upper']
+
+
+def test_plate_aid_tightens_the_distances_and_stays_consistent(run):
+    base = _sse(run)
+    aided = _sse(run, plate_aid={'flatness_rad': 2e-5, 'flatness_m': 2e-5})
+    assert aided.info['plate_aided_placements'] == 3
+    assert np.mean(aided.sigmas_m) < 0.7 * np.mean(base.sigmas_m)
+    assert aided.test['passed'], aided.test
+    e_b = np.sqrt(np.mean(base.errors_m ** 2))
+    e_a = np.sqrt(np.mean(aided.errors_m ** 2))
+    assert e_a < e_b

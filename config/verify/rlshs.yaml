@@ -8,6 +8,9 @@ sse:                          # VDI/VDE 2634-3 sphere spacing as RLSHS section 5
   sphere_diameter_mm: 25.4    # the metric tool's ceramic spheres
   scanner_sigma_mm: 0.0125    # Gocator VDE 0.025 mm read as 2 sigma (per-point noise)
   label_gate_mm: 5.0          # a fitted centre labels the set-up sphere within this distance
+  plate_aid:                  # lsmetro: the tool's plate seen in every scan as one plane
+    flatness_rad: 2.0e-5      # assumed tilt between the plate patches of a placement (1 sigma)
+    flatness_m: 2.0e-5        # assumed height difference between the patches (1 sigma)
   grid_spacing_m: 2.0e-4      # simulated scanner grid for the reproduction (native 2.5e-5)
   grid_spacing_m_quick: 4.0e-4
   pairs:

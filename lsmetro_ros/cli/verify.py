@@ -53,6 +53,8 @@ def register(sub) -> None:
             t.add_argument('--pose-mode', choices=('dwell', 'nearest'), default='dwell',
                            help='dwell: fuse all ICS pose shots of the resting scanner '
                                 '(default); nearest: the shot nearest each scan (paper)')
+            t.add_argument('--no-plate-aid', action='store_true',
+                           help='do not refine the pose shots with the tool plate')
             t.add_argument('--grid-spacing', type=float, default=None, metavar='M',
                            help='sim scanner grid for an in-memory run (coarser: faster)')
         if name == 'transfer':
@@ -71,7 +73,8 @@ def run(args) -> int:
         res = ac.sse_test(bag=args.bag, scenario=args.scenario, seed=args.seed,
                           field_file=args.field, calib_file=args.calib,
                           config=args.config or 'rlshs', pose_mode=args.pose_mode,
-                          mpe_limit_mm=args.mpe, grid_spacing_m=args.grid_spacing, progress=say)
+                          mpe_limit_mm=args.mpe, grid_spacing_m=args.grid_spacing,
+                          plate_aid=not args.no_plate_aid, progress=say)
     elif name == 'transfer':
         res = ac.transfer_test(bag=args.bag, scenario=args.scenario, seed=args.seed,
                                method=args.method, config=args.config or 'rlshs',

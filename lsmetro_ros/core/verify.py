@@ -66,7 +66,8 @@ def _check_cov(C, n, name):
     return C
 
 
-def propagate_chain(points_local, cov_local, chains: Sequence[Sequence[ChainLink]]):
+def propagate_chain(points_local, cov_local, chains: Sequence[Sequence[ChainLink]], *,
+                    cross_cov: dict | None = None):
     """World points and their joint covariance through chains of (possibly shared) poses.
 
     Point i is ``p_world_i = T_1 @ T_2 @ ... @ T_m @ p_local_i`` with the links of
@@ -79,6 +80,8 @@ def propagate_chain(points_local, cov_local, chains: Sequence[Sequence[ChainLink
     points_local : (N, 3) m, each in the innermost frame of its chain.
     cov_local : (N, 3, 3) m^2.
     chains : N sequences of :class:`ChainLink`.
+    cross_cov : optional ``{(key_a, key_b): (6, 6)}`` cross-covariances between links (the
+        ``(key_b, key_a)`` block is its transpose); links are independent otherwise.
 
     Returns
     -------
@@ -123,6 +126,12 @@ def propagate_chain(points_local, cov_local, chains: Sequence[Sequence[ChainLink
         P = np.zeros((6 * m, 6 * m))
         for j, c in enumerate(covs):
             P[6 * j:6 * j + 6, 6 * j:6 * j + 6] = c
+        for (ka, kb), c in (cross_cov or {}).items():
+            if ka in keys and kb in keys and ka != kb:
+                i, j = keys[ka], keys[kb]
+                c = np.asarray(c, dtype=np.float64).reshape(6, 6)
+                P[6 * i:6 * i + 6, 6 * j:6 * j + 6] = c
+                P[6 * j:6 * j + 6, 6 * i:6 * i + 6] = c.T
         cov_w += J @ P @ J.T
     return out, 0.5 * (cov_w + cov_w.T)
 

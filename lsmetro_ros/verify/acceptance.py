@@ -20,7 +20,8 @@ SSE_PROCEDURE = (
     'VDI/VDE 2634-3 sphere spacing as RLSHS §5.4: the metric tool at several placements '
     'through the volume; every sphere fitted in its scans (RLSHS §3.2), mapped to world by '
     'field x ICS pose x calibration, views fused; per placement the distances D1 (S1-S2) and '
-    'D2 (S3-S4) against their calibrated values. MPE = max |error|, ME = mean |error| per '
+    'D2 (S3-S4) against their calibrated values (lsmetro: the pose shots of a placement '
+    'refined with the tool plate seen in every scan). MPE = max |error|, ME = mean |error| per '
     'distance; predicted sigma of each distance from the joint covariance; whitened errors '
     'tested against chi-square (alpha 0.01).')
 TRANSFER_PROCEDURE = (
@@ -65,8 +66,10 @@ def _extrinsics(cell, field_file, calib_file):
 def sse_test(*, bag=None, scenario: str | None = 'rlshs-sse', seed: int = 1,
              field_file=None, calib_file=None, config: str = 'rlshs',
              pose_mode: str = 'dwell', mpe_limit_mm: float | None = None,
-             grid_spacing_m: float | None = None, progress=None) -> dict[str, Any]:
-    """The SSE acceptance test (see :data:`SSE_PROCEDURE`)."""
+             grid_spacing_m: float | None = None, plate_aid: bool = True,
+             progress=None) -> dict[str, Any]:
+    """The SSE acceptance test (see :data:`SSE_PROCEDURE`); ``plate_aid`` refines the pose
+    shots of each placement with the tool's plate (the config's flatness)."""
     from lsmetro_ros.verify import rlshs, sse
 
     cfg = cm.load_config(config)
@@ -77,13 +80,20 @@ def sse_test(*, bag=None, scenario: str | None = 'rlshs-sse', seed: int = 1,
     fld, cal, src = _extrinsics(cell, field_file, calib_file)
     truth = {i: np.asarray(r['xyz']) for i, r in cell.targets.items()
              if r['type'] in ('ceramic_sphere', 'tooling_ball')}
+    pa = sc['plate_aid'] if plate_aid else None
+    fits = None
+    if pa is not None:
+        from lsmetro_ros.verify import centres as ce
+        fits = ce.fit_scans(events, nominal_radius=sc['nominal_radius'],
+                            sigma=sc['scanner_sigma'], plate=True, progress=progress)
     o = sse.sse_from_events(events, cell.certificates(), T_world_station=cm.station_poses(fld),
                             T_ics_scanner=cal.T_ics_scanner, cov_ics_scanner=cal.covariance,
                             reference=truth, pairs=sc['pairs'], mpe_limit_m=sc['mpe_limit_m'],
                             pose_mode=pose_mode, nominal_radius=sc['nominal_radius'],
                             scanner_sigma=sc['scanner_sigma'], truth=truth,
-                            gate_m=sc['gate_m'], progress=progress)
-    return sse_result(o, sc['mpe_limit_m'], extrinsics=src, pose_mode=pose_mode)
+                            gate_m=sc['gate_m'], fits=fits, plate_aid=pa, progress=progress)
+    return sse_result(o, sc['mpe_limit_m'], extrinsics=src, pose_mode=pose_mode,
+                      plate_aid=pa is not None)
 
 
 def sse_result(o, mpe_limit_m: float, **extra) -> dict[str, Any]:

@@ -50,6 +50,7 @@ class CentreObs:
     T_station_ics: np.ndarray | None = None
     cov_station_ics: np.ndarray | None = None
     label: object = None
+    plate: tuple | None = None       # (point, normal, cov_normal, var_offset), scanner frame
 
 
 def _topic(ev):
@@ -132,12 +133,14 @@ def scan_poses(events, *, pose_mode: str = 'nearest', max_gap_ns: int = 3_000_00
 
 
 def fit_scans(events, *, nominal_radius: float, known_radius: bool = True,
-              sigma: float | None = None, min_inliers: int = 50, progress=None
-              ) -> list[CentreObs]:
+              sigma: float | None = None, min_inliers: int = 50, plate: bool = False,
+              progress=None) -> list[CentreObs]:
     """Fit every sphere of ``nominal_radius`` (m) in every ``/scanner/points`` cloud.
 
     ``sigma``: per-point noise along the normal (m) for the fit covariance (None: a
-    posteriori).  A scan where no sphere passes contributes nothing.
+    posteriori).  ``plate``: also fit the dominant plane around the spheres
+    (:func:`lsmetro_ros.verify.plane_aid.fit_plate`).  A scan where no sphere passes
+    contributes nothing.
     """
     from lsmetro_ros.core.sphere_fit import fit_spheres
     from lsmetro_ros.errors import DegenerateError
@@ -156,19 +159,27 @@ def fit_scans(events, *, nominal_radius: float, known_radius: bool = True,
         except DegenerateError:
             fits = []
         vp = str(info.get(sid, {}).get('viewpoint', ''))
+        pl = None
+        if plate and fits:
+            from lsmetro_ros.verify.plane_aid import fit_plate
+            pl = fit_plate(_cloud_xyz(p), [f.centre for f in fits], radius=nominal_radius,
+                           seed=sid)
         for f in fits:
             out.append(CentreObs(sid, int(t), vp, np.asarray(f.centre), np.asarray(f.cov_centre),
-                                 float(f.radius), int(f.n_inliers)))
+                                 float(f.radius), int(f.n_inliers), plate=pl))
         if progress is not None:
             progress(f'scan {n + 1}/{len(clouds)}: {len(fits)} sphere(s)')
     return out
 
 
 def world_centres(obs: list[CentreObs], poses: dict, *, T_world_station: dict,
-                  T_ics_scanner: np.ndarray, cov_ics_scanner: np.ndarray):
+                  T_ics_scanner: np.ndarray, cov_ics_scanner: np.ndarray,
+                  pose_override: dict | None = None, cross_cov: dict | None = None):
     """Map fitted centres into world with their joint covariance.
 
-    poses : :func:`scan_poses` output; T_world_station : ``{station: (T 4x4, cov 6x6)}``.
+    poses : :func:`scan_poses` output; T_world_station : ``{station: (T 4x4, cov 6x6)}``;
+    pose_override : ``{pose key: (T, cov)}`` replacing pose shots (e.g. after the plate
+    aid), with their ``cross_cov`` ``{(key_a, key_b): 6x6}``.
     Returns ``(kept obs, points_world (N, 3), cov_world (3N, 3N))``; observations whose scan
     has no pose or whose station is not in the field are dropped.
     """
@@ -180,6 +191,8 @@ def world_centres(obs: list[CentreObs], poses: dict, *, T_world_station: dict,
         if st not in T_world_station:
             continue
         o.pose_key, o.station, o.T_station_ics, o.cov_station_ics = key, st, T, C
+        if pose_override and key in pose_override:
+            T, C = pose_override[key]
         Tf, Cf = T_world_station[st]
         chains.append([ChainLink(f'field:{st}', Tf, Cf), ChainLink(key, T, C),
                        ChainLink('calibration', T_ics_scanner, cov_ics_scanner)])
@@ -187,7 +200,8 @@ def world_centres(obs: list[CentreObs], poses: dict, *, T_world_station: dict,
     if not kept:
         return kept, np.zeros((0, 3)), np.zeros((0, 0))
     pw, Cw = propagate_chain(np.array([o.centre_scanner for o in kept]),
-                             np.array([o.cov_scanner for o in kept]), chains)
+                             np.array([o.cov_scanner for o in kept]), chains,
+                             cross_cov=cross_cov)
     return kept, pw, Cw
 
 

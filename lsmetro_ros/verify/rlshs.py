@@ -62,6 +62,7 @@ def sse_config(cfg: dict) -> dict:
             'nominal_radius': float(s.get('sphere_diameter_mm', 25.4)) * 5e-4,
             'scanner_sigma': float(s.get('scanner_sigma_mm', 0.0125)) * 1e-3,
             'gate_m': float(s.get('label_gate_mm', 5.0)) * 1e-3,
+            'plate_aid': s.get('plate_aid'),
             'pairs': [(p['name'], int(p['a']), int(p['b'])) for p in s.get(
                 'pairs', [{'name': 'D1', 'a': 1, 'b': 2}, {'name': 'D2', 'a': 3, 'b': 4}])]}
 
@@ -71,7 +72,8 @@ def run_sse_cell(seed: int, cfg: dict, *, extrinsics: dict, scenario=None,
                  say=None) -> dict:
     """The SSE cell of one seed under several extrinsics.
 
-    extrinsics : ``{label: (T_world_station dict, T_ics_scanner, cov_ics, pose_mode)}``.
+    extrinsics : ``{label: (T_world_station dict, T_ics_scanner, cov_ics, pose_mode,
+    plate_aid)}`` (plate_aid: a dict of sse.sse_from_events, or None).
     Returns ``{label: SseOutcome}``; the sphere fits are shared (they do not depend on the
     extrinsics).
     """
@@ -83,19 +85,20 @@ def run_sse_cell(seed: int, cfg: dict, *, extrinsics: dict, scenario=None,
                 tracker_noise_scale=tracker_noise_scale)
     events = cell.events()
     fits = ce.fit_scans(events, nominal_radius=sc['nominal_radius'],
-                        sigma=sc['scanner_sigma'])
+                        sigma=sc['scanner_sigma'],
+                        plate=any(v[4] is not None for v in extrinsics.values()))
     say(f'  seed {seed}: {len(fits)} sphere views fitted')
     truth = {i: np.asarray(r['xyz']) for i, r in cell.targets.items()
              if r['type'] in ('ceramic_sphere', 'tooling_ball')}
     cert = cell.certificates()
     out = {}
-    for label, (Tws, T_is, C_is, mode) in extrinsics.items():
+    for label, (Tws, T_is, C_is, mode, plate) in extrinsics.items():
         out[label] = sse_mod.sse_from_events(
             events, cert, T_world_station=Tws, T_ics_scanner=T_is, cov_ics_scanner=C_is,
             reference=truth, pairs=sc['pairs'], mpe_limit_m=sc['mpe_limit_m'],
             pose_mode=mode, nominal_radius=sc['nominal_radius'], fits=fits, truth=truth,
             calibration_sigma_m=cert['artifacts'][next(iter(cert['artifacts']))][
-                'distance_sigma_m'], gate_m=sc['gate_m'])
+                'distance_sigma_m'], gate_m=sc['gate_m'], plate_aid=plate)
     return out
 
 
@@ -132,10 +135,12 @@ def run_seed(seed: int, cfg: dict, *, quick: bool = False, tracker_noise_scale: 
         return true_cal.T_ics_scanner, true_cal.covariance
 
     ext = {}
-    for label, fm, calm, mode in (('paper', 'rlshs', 'rlshs-mnct', 'nearest'),
-                                  ('lsmetro', 'lsmetro', 'lsmetro', 'dwell')):
+    plate = sse_config(cfg)['plate_aid']
+    for label, fm, calm, mode, pa in (('paper', 'rlshs', 'rlshs-mnct', 'nearest', None),
+                                      ('lsmetro', 'lsmetro', 'lsmetro', 'dwell', plate),
+                                      ('lsmetro-no-plate', 'lsmetro', 'lsmetro', 'dwell', None)):
         T_is, C_is = cal_for(calm)
-        ext[label] = (cm.station_poses(cm.field_of(b, fm)), T_is, C_is, mode)
+        ext[label] = (cm.station_poses(cm.field_of(b, fm)), T_is, C_is, mode, pa)
     say(f'seed {seed}: SSE cell (rlshs-sse), 5 placements')
     grid = cfg.get('sse', {}).get('grid_spacing_m_quick' if quick else 'grid_spacing_m')
     scen = cm.reduced_scenario('rlshs-sse', stations=2) if quick else None
@@ -153,13 +158,17 @@ def run_whatifs(seeds, cfg: dict, *, quick: bool = False, say=None) -> list[dict
              ('ICS nests 2x wider', {'ics_scale': 2.0}),
              ('ICS nests 3x wider', {'ics_scale': 3.0}),
              ('3x the pose shots (18 s dwell)', {'dwell_s': 18.0}),
-             ('one pose shot per scan (paper)', {'nearest': True})]
+             ('3x the pose shots, no plate aid', {'dwell_s': 18.0, 'no_plate': True}),
+             ('no plate aid (pose shots fused only)', {'no_plate': True}),
+             ('one pose shot per scan, no plate aid (paper)', {'nearest': True,
+                                                               'no_plate': True})]
+    plate = sse_config(cfg)['plate_aid']
     grid = cfg.get('sse', {}).get('grid_spacing_m_quick' if quick else 'grid_spacing_m')
     out = []
     for name, kw in cases:
         res = []
         for s in seeds:
-            opts = {k: v for k, v in kw.items() if k != 'nearest'}
+            opts = {k: v for k, v in kw.items() if k not in ('nearest', 'no_plate')}
             if quick:
                 opts['stations'] = 2
             sc = cm.reduced_scenario('rlshs-sse', **opts)
@@ -167,7 +176,8 @@ def run_whatifs(seeds, cfg: dict, *, quick: bool = False, say=None) -> list[dict
             fld, cal = cell.true_field(), cell.true_calibration()
             mode = 'nearest' if kw.get('nearest') else 'dwell'
             o = run_sse_cell(s, cfg, scenario=sc, grid_spacing_m=grid, extrinsics={
-                'x': (cm.station_poses(fld), cal.T_ics_scanner, cal.covariance, mode)})['x']
+                'x': (cm.station_poses(fld), cal.T_ics_scanner, cal.covariance, mode,
+                      None if kw.get('no_plate') else plate)})['x']
             res.append(o)
         mpe = [o.spacing.mpe_m * 1e3 for o in res]
         me = [o.spacing.me_m * 1e3 for o in res]
@@ -269,6 +279,16 @@ def rows_from_runs(runs: list[SeedRun]) -> list[cm.Row]:
                                                       'at the predicted covariance') if x),
                            detail={'seeds': n, 'paper_method_std': vals['paper']['std'],
                                    'lsmetro_std': vals['lsmetro']['std']}))
+    for stat in ('mpe', 'me'):
+        v = [(r.sse['lsmetro-no-plate'].spacing.mpe_m if stat == 'mpe' else
+              r.sse['lsmetro-no-plate'].spacing.me_m) * 1e3 for r in runs
+             if 'lsmetro-no-plate' in r.sse]
+        if v:
+            rows.append(cm.Row(PAPER, f'Table 7 SSE {stat.upper()}, over 14 m, lsmetro without '
+                               'the plate aid', TABLE7[('all', stat)], None,
+                               cm.seed_stats(v)['mean'], None,
+                               note='pose shots fused, no plate constraint',
+                               detail={'seeds': n, 'std': cm.seed_stats(v)['std']}))
     # normalised errors
     z = {lab: np.concatenate([_z(r.sse[lab]) for r in runs]) for lab in ('paper', 'lsmetro')}
     from lsmetro_ros.core.verify import chi2_test
@@ -311,7 +331,9 @@ independent seed per run, the mean over the seeds in the table (std in results.j
   measured - calibrated distance; MPE = max |e| and ME = mean |e| over the placements.
   Paper's method: field `rlshs`, calibration `rlshs-mnct`, the ICS pose shot nearest each
   scan. lsmetro: field `lsmetro`, calibration `lsmetro`, every ICS pose shot of the resting
-  scanner fused with covariance weights.
+  scanner fused with covariance weights, then the pose shots of one placement refined with
+  the tool's plate seen around every sphere as one plane (verify/plane_aid.py; assumed
+  flatness between patches 20 urad / 20 um, config/verify/rlshs.yaml).
 - Pass criterion (SSE): every |e| <= 0.2 mm (the paper's threshold, config/verify/rlshs.yaml).
 - Uncertainty check: each distance's predicted sigma from the joint covariance of the centres
   (shared field and calibration terms kept); the whitened errors of all distances of all

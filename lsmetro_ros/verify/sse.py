@@ -75,7 +75,7 @@ def sse_from_events(events, certificates: dict, *, T_world_station: dict,
                     pose_mode: str = 'dwell', nominal_radius: float = 0.0127,
                     scanner_sigma: float | None = None, fits=None, truth: dict | None = None,
                     calibration_sigma_m: float = 0.0, gate_m: float = 0.005,
-                    progress=None) -> SseOutcome:
+                    plate_aid: dict | None = None, progress=None) -> SseOutcome:
     """The SSE test on one run's events.
 
     T_world_station : ``{station: (T, cov)}`` (the field); T_ics_scanner / cov : calibration;
@@ -83,6 +83,9 @@ def sse_from_events(events, certificates: dict, *, T_world_station: dict,
     (the set-up plan; in simulation the true centres); truth : optional ``{id: true centre}``
     for the sphere errors; fits : pre-computed :func:`centres.fit_scans` output (the fits do
     not depend on the extrinsics, so several methods can share them).
+    plate_aid : ``{'flatness_rad', 'flatness_m'}`` to refine the pose shots of each placement
+        with the tool's plate seen in every scan (:mod:`lsmetro_ros.verify.plane_aid`; the
+        fits must carry ``plate``: ``fit_scans(..., plate=True)``).
     """
     ids, cert = tool_layout(certificates)
     if fits is None:
@@ -99,6 +102,16 @@ def sse_from_events(events, certificates: dict, *, T_world_station: dict,
                          'scanner', f'{n_scans} scans, {len(fits)} sphere fits, '
                          f'{len(poses)} scans with a pose')
     labels = ce.label_by_reference(pw, reference, gate_m=gate_m)
+    n_aided = 0
+    if plate_aid is not None:
+        override, cross, n_aided = _plate_aid(kept, labels, ids, T_world_station,
+                                              T_ics_scanner, plate_aid)
+        if override:
+            kept, pw, Cw = ce.world_centres(kept, poses, T_world_station=T_world_station,
+                                            T_ics_scanner=T_ics_scanner,
+                                            cov_ics_scanner=cov_ics_scanner,
+                                            pose_override=override, cross_cov=cross)
+            labels = ce.label_by_reference(pw, reference, gate_m=gate_m)
     lab, fused, C = ce.fuse_spheres(pw, Cw, labels)
     where = {g: k for k, g in enumerate(lab)}
     entries = []  # (placement, name, local a, local b, index a, index b, calibrated m)
@@ -134,4 +147,37 @@ def sse_from_events(events, certificates: dict, *, T_world_station: dict,
         sph_err = np.array([fused[k] - truth[g] for k, g in enumerate(lab)])
     return SseOutcome(spacing, cov_d, lab, fused, C, sph_err, test,
                       n_scans=len({o.scan_id for o in kept}), n_views=len(kept),
-                      info={'pose_mode': pose_mode, 'unlabelled': labels.count(None)})
+                      info={'pose_mode': pose_mode, 'unlabelled': labels.count(None),
+                            'plate_aided_placements': n_aided})
+
+
+def _plate_aid(kept, labels, ids, T_world_station, T_ics_scanner, opts):
+    """Posterior pose shots per placement from the plate (see plane_aid)."""
+    from lsmetro_ros.errors import DegenerateError
+    from lsmetro_ros.verify.plane_aid import refine_poses
+
+    owner = {g: art for art, m in ids.items() for g in m.values()}
+    by_art: dict[str, dict] = {}
+    for o, lab in zip(kept, labels, strict=True):
+        if lab is None or o.plate is None or lab not in owner:
+            continue
+        by_art.setdefault(owner[lab], {})[o.scan_id] = o
+    override, cross, n = {}, {}, 0
+    for _art, scans in by_art.items():
+        items = [{'key': o.pose_key, 'T_world_station': T_world_station[o.station][0],
+                  'T_station_ics': o.T_station_ics, 'cov_station_ics': o.cov_station_ics,
+                  'T_ics_scanner': np.asarray(T_ics_scanner), 'point': o.plate[0],
+                  'normal': o.plate[1], 'cov_normal': o.plate[2], 'var_offset': o.plate[3]}
+                 for o in scans.values()]
+        try:
+            keys, post, P = refine_poses(items, flatness_rad=float(opts['flatness_rad']),
+                                         flatness_m=float(opts['flatness_m']))
+        except DegenerateError:
+            continue
+        n += 1
+        for i, ka in enumerate(keys):
+            override[ka] = (post[ka], P[6 * i:6 * i + 6, 6 * i:6 * i + 6])
+            for j, kb in enumerate(keys):
+                if j > i:
+                    cross[(ka, kb)] = P[6 * i:6 * i + 6, 6 * j:6 * j + 6]
+    return override, cross, n
