@@ -6,7 +6,8 @@ apart, tracker angles at metres) and, through the lever arm to the sphere, moves
 sideways - the largest term of a sphere distance's error.  A rotation about an axis in the
 plate tilts the plate patch the scan sees, which the scan measures to ~1e-5 rad; so requiring
 all scans of a placement to see *one* plane (normal and offset unknown) estimates their
-relative tilts and in-plane... heights far better than the pose shots alone.
+relative tilts and heights far better than the pose shots alone (rotations about the plate
+normal and shifts within the plate stay as the pose shots give them).
 
 Model (linear, per placement): unknowns the 6-vector corrections ``delta_k`` of the pose
 shots ``T_station_ics`` (prior: their covariance), the plane normal (2 tangent parameters)
@@ -37,7 +38,7 @@ def fit_plate(points_scanner, centres_scanner, *, radius: float, clearance_m: fl
     keep = np.ones(len(p), bool)
     for c in np.asarray(centres_scanner).reshape(-1, 3):
         keep &= np.linalg.norm(p - c, axis=1) > radius + clearance_m
-        # the stem below the sphere: a cylinder of ~0.5 R around the line to the plate
+    # what is left of the stem is no plane: RANSAC leaves it out
     p = p[keep]
     if len(p) < min_points:
         return None
