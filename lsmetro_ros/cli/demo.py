@@ -14,7 +14,11 @@ nests, carried by a robot on an AGV):
    fits sphere and hole centres, a ``recorder`` (separate process) records them;
 4. **verification**: sphere spacing error (VDI/VDE 2634-3 as RLSHS §5.4, ``rlshs-sse``) and
    the station transfer error (RLSHS Table 6), the key features against truth, and the
-   report in ``OUT/report.md`` (+ ``report.html``, ``results.json``, figures).
+   report in ``OUT/report/report.md`` (+ ``report.html``, ``results.json``, figures).
+
+``OUT`` keeps everything the job made: ``field.yaml``, ``calibration.yaml`` and their
+reports, ``bags/`` (survey, calibration run, raw and globalized inspection, SSE run),
+``logs/`` of the node processes, ``summary.json``.
 
 Every step prints progress; the run can be repeated over its old output (each step's
 files are replaced atomically, its bags rewritten).  Example::
@@ -307,7 +311,7 @@ def verify_and_report(out: Path, spec: dict, live: dict, *, quick: bool, log) ->
     """Step 4: SSE and transfer (lsmetro_ros.verify), key features against truth, report."""
     from lsmetro_ros.verify.inspection import verify_and_report as verify
 
-    res = verify(out, field_file=out / 'field.yaml', calib_file=out / 'calibration.yaml',
+    res = verify(out / 'report', field_file=out / 'field.yaml', calib_file=out / 'calibration.yaml',
                  inspection_bag=live['global_bag'],
                  truth=Path(live['raw_bag']) / 'truth.yaml',
                  field_report=out / 'field_report.json', sse_bag=out / 'bags' / 'sse',
@@ -315,7 +319,7 @@ def verify_and_report(out: Path, spec: dict, live: dict, *, quick: bool, log) ->
     sse = res.get('sse') or {}
     transfer = res.get('transfer') or {}
     passed = bool(sse.get('passed', False)) and bool(transfer.get('passed', True))
-    return {'passed': passed, 'report': str(out / 'report.md'), 'sse': sse,
+    return {'passed': passed, 'report': str(out / 'report' / 'report.md'), 'sse': sse,
             'transfer': transfer, 'features': res.get('features')}
 
 
