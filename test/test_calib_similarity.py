@@ -78,3 +78,40 @@ def test_collinear_refused():
         chen_similarity(p, p)
     with pytest.raises(DegenerateError, match='at least 3'):
         chen_similarity(p[:2], p[:2])
+
+
+def test_chen_sensor_fusion_eq_8_to_14():
+    """Two trackers measure one point in spherical coordinates; eq. 11 propagation and the
+    eq. 13-14 fusion: the fused scatter matches eq. 14 and beats each sensor (eq. 14's claim)."""
+    from lsmetro_ros.core.fusion import fuse_sensor_measurements, measurement_covariance
+
+    def cart(r, az, el):
+        return np.array([r * np.cos(el) * np.cos(az), r * np.cos(el) * np.sin(az),
+                         r * np.sin(el)])
+
+    def jac(r, az, el):
+        ca, sa, ce, se = np.cos(az), np.sin(az), np.cos(el), np.sin(el)
+        return np.array([[ce * ca, -r * ce * sa, -r * se * ca], [ce * sa, r * ce * ca,
+                                                                 -r * se * sa],
+                         [se, 0.0, r * ce]])
+
+    rng = np.random.default_rng(5)
+    theta = [np.array([5.0, 0.3, 0.1]), np.array([8.0, -1.2, 0.05])]
+    offs = [np.zeros(3), cart(*theta[0]) - cart(*theta[1])]  # both see the same point
+    V = [np.diag([2e-5, 4e-6, 4e-6]) ** 2, np.diag([1e-5, 8e-6, 8e-6]) ** 2]
+    J = np.array([jac(*t) for t in theta])
+    h = 1e-7
+    for t, Jt in zip(theta, J, strict=True):
+        Jn = np.stack([(cart(*(t + h * e)) - cart(*(t - h * e))) / (2 * h) for e in np.eye(3)],
+                      axis=1)
+        assert np.allclose(Jn, Jt, atol=1e-6)
+    fused = []
+    for _ in range(1000):
+        pts = [cart(*(t + np.sqrt(np.diag(v)) * rng.normal(size=3))) + o
+               for t, v, o in zip(theta, V, offs, strict=True)]
+        x, C = fuse_sensor_measurements(np.array(pts), J, np.array(V))
+        fused.append(x)
+    ratio = np.var(fused, axis=0) / np.diag(C)
+    assert np.all((ratio > 0.85) & (ratio < 1.18)), ratio
+    Ci = measurement_covariance(J, np.array(V))
+    assert np.all(np.trace(C) < np.trace(Ci, axis1=1, axis2=2))

@@ -837,14 +837,18 @@ def calibrate(method: str, data, *, truth: dict | None = None) -> CalibrationRes
 class IgpsDwell:
     """One settled robot pose of an iGPS calibration run.
 
-    receivers : {receiver_id: (xyz (3,), cov (3, 3))} rig receivers in the igps frame, fused.
+    receivers : {receiver_id: (xyz (3,), cov (3, 3))} rig receivers in the igps frame, fused
+        over the dwell (every epoch at the iGPS rate).
     spheres : {sphere_id: (xyz, cov)} identified board sphere centres in the scanner frame.
     t_ns : the scan's stamp.
+    receivers_scan : the same for the single iGPS epoch nearest the scan (the paper records
+        the i5IS data once per position; the unit in operation uses the current epoch).
     """
 
     receivers: dict
     spheres: dict
     t_ns: int
+    receivers_scan: dict | None = None
 
 
 @dataclass
@@ -891,6 +895,7 @@ def igps_data_from_events(events, certificates: dict, *, smr_radius: float = 0.0
     interval = _interval_finder(_settled_intervals(events))
 
     rec: dict = {}
+    epochs: dict = {}
     mon_igps: dict = {}
     mon_trk: dict = {}
     probe: dict = {}
@@ -905,6 +910,7 @@ def igps_data_from_events(events, certificates: dict, *, smr_radius: float = 0.0
                     mon_igps.setdefault(rid, []).append(item)
                 elif n is not None and rid in rec_nom:
                     rec.setdefault(n, {}).setdefault(rid, []).append(item)
+                    epochs.setdefault(n, {}).setdefault(int(t), {})[rid] = item
         elif topic == '/tracker/measurements':
             for k in range(len(p['kind'])):
                 item = (np.array([p['x'][k], p['y'][k], p['z'][k]], float), _rows_cov(p, k))
@@ -965,7 +971,9 @@ def igps_data_from_events(events, certificates: dict, *, smr_radius: float = 0.0
                 j = int(np.argmin(np.hypot(C[:, 0], C[:, 1])))
                 spheres = {probe_id: (fits[j].centre, fits[j].cov_centre)}
             if spheres:
-                dwells.append(IgpsDwell(recv, spheres, int(t)))
+                # the iGPS epoch nearest the scan: what the unit uses in operation
+                te = min(epochs[n], key=lambda x: abs(x - t))
+                dwells.append(IgpsDwell(recv, spheres, int(t), epochs[n][te]))
     if len(dwells) < 3:
         raise DegenerateError(f'iGPS calibration run: {len(dwells)} usable dwells (scan + '
                               f'{frame_points} receivers), need >= 3 (too few poses)')
@@ -986,8 +994,9 @@ def _sensor_frame_points(data: IgpsData, rec: dict):
     return use
 
 
-def _igps_frames(data: IgpsData):
-    """Per dwell ``T_igps_S`` (paper sensor frame) and the fixed ``T_ics_S``."""
+def _igps_frames(data: IgpsData, *, single_epoch: bool = False):
+    """Per dwell ``T_igps_S`` (paper sensor frame, from the dwell's fused receivers or, with
+    ``single_epoch``, from the epoch nearest the scan) and the fixed ``T_ics_S``."""
     from lsmetro_ros.core.igps_frame import sensor_frame, sensor_frame_covariance
 
     use = _sensor_frame_points(data, data.receivers_nominal)
@@ -995,11 +1004,12 @@ def _igps_frames(data: IgpsData):
                            method=data.frame_points)
     out = []
     for d in data.dwells:
-        if not all(i in d.receivers for i in use):
+        rec = d.receivers_scan if single_epoch and d.receivers_scan else d.receivers
+        if not all(i in rec for i in use):
             out.append(None)
             continue
-        P = np.array([d.receivers[i][0] for i in use])
-        Cp = np.array([d.receivers[i][1] for i in use])
+        P = np.array([rec[i][0] for i in use])
+        Cp = np.array([rec[i][1] for i in use])
         out.append((sensor_frame(P, method=data.frame_points),
                     sensor_frame_covariance(P, Cp, method=data.frame_points)))
     return out, T_ics_S
@@ -1012,7 +1022,7 @@ def _igps_ma(data: IgpsData, max_condition: float = 1e6,
     if data.probe_igps is None:
         raise DegenerateError('igps-tracker (M-A) needs the tracker: no probed sphere or no '
                               'monument alignment in the run')
-    frames, T_ics_S = _igps_frames(data)
+    frames, T_ics_S = _igps_frames(data, single_epoch=False)
     cC, cS, CC, CS = [], [], [], []
     for d, fr in zip(data.dwells, frames, strict=True):
         if fr is None or data.probe_id not in d.spheres:
@@ -1070,7 +1080,7 @@ def _igps_mb(data: IgpsData) -> CalibrationResult:
     sensor frame per dwell, ``A_j X = Y B_j`` by Shah's closed form + joint refinement."""
     from lsmetro_ros.core.rlshs_calib import three_point_frame
 
-    frames, T_ics_S = _igps_frames(data)
+    frames, T_ics_S = _igps_frames(data, single_epoch=False)
     tri = _board_triple(data)
     A, B, cA = [], [], []
     for d, fr in zip(data.dwells, frames, strict=True):
@@ -1159,7 +1169,7 @@ def igps_paper_error(data: IgpsData, X) -> dict:
     sensor frame and ``X = T_ics_scanner``), m."""
     if data.probe_igps is None:
         return {'mean': float('nan'), 'max': float('nan'), 'per_dwell': []}
-    frames, T_ics_S = _igps_frames(data)
+    frames, T_ics_S = _igps_frames(data, single_epoch=False)
     c = data.probe_igps[0]
     d_ = []
     for d, fr in zip(data.dwells, frames, strict=True):

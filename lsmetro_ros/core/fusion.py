@@ -36,3 +36,35 @@ def fuse_points(points, covariances):
     cov = np.linalg.inv(info)
     xf = cov @ np.einsum('kij,kj->i', W, x)
     return xf, 0.5 * (cov + cov.T)
+
+
+def measurement_covariance(jacobians, cov_params) -> np.ndarray:
+    """First-order covariance of sensor measurements (Chen eq. 9-11): ``J_i V[dtheta_i] J_i^T``.
+
+    jacobians : (K, 3, p) ``dM_i / dtheta_i`` of each sensor's measurement function at its
+        parameters (e.g. range, azimuth, elevation of a tracker: p = 3).
+    cov_params : (K, p, p) or (p, p) covariance of the parameters' noise.
+    Returns (K, 3, 3) in the measurement's units squared.
+    """
+    J = np.asarray(jacobians, dtype=np.float64)
+    if J.ndim == 2:
+        J = J[None]
+    if J.ndim != 3 or J.shape[1] != 3:
+        raise InputError('jacobians', 'a (K, 3, p) array', J.shape)
+    V = np.asarray(cov_params, dtype=np.float64)
+    if V.shape == (J.shape[2], J.shape[2]):
+        V = np.broadcast_to(V, (J.shape[0],) + V.shape)
+    if V.shape != (J.shape[0], J.shape[2], J.shape[2]):
+        raise InputError('cov_params', f'shape ({J.shape[0]}, {J.shape[2]}, {J.shape[2]})',
+                         V.shape)
+    C = J @ V @ np.transpose(J, (0, 2, 1))
+    return 0.5 * (C + np.transpose(C, (0, 2, 1)))
+
+
+def fuse_sensor_measurements(points, jacobians, cov_params):
+    """Chen eq. 8-14: K sensors' measurements of one point, each covariance propagated from
+    its parameters' noise (eq. 11), fused with the matrix weights of eq. 13.
+
+    Returns the fused point (3,) and its covariance (3, 3) (eq. 14).
+    """
+    return fuse_points(points, measurement_covariance(jacobians, cov_params))
