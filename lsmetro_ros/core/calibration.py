@@ -323,8 +323,13 @@ def _cloud_points(payload):
                      np.asarray(cl['z'], float)], axis=1)
 
 
-def _settled_intervals(events):
-    """[(t0, t1)] where /robot/moving was False."""
+def _settled_intervals(events, *, end_margin_ns: int = 300_000_000):
+    """[(t0, t1)] where /robot/moving was False.
+
+    In a bag ``/robot/moving`` (no header) carries the recorder's receive time, up to a
+    clock tick after the change: each interval ends ``end_margin_ns`` early so that data
+    taken as the robot starts to move are not counted as settled.
+    """
     out, t0 = [], None
     for t, topic, p in events:
         if topic != '/robot/moving':
@@ -333,7 +338,7 @@ def _settled_intervals(events):
         if not moving and t0 is None:
             t0 = t
         elif moving and t0 is not None:
-            out.append((t0, t))
+            out.append((t0, t - end_margin_ns))
             t0 = None
     if t0 is not None:
         out.append((t0, np.iinfo(np.int64).max))
