@@ -41,6 +41,8 @@ setup(
         ('share/' + package_name + '/config/params', glob('config/params/*.yaml')),
         ('share/' + package_name + '/config/instruments', glob('config/instruments/*.yaml')),
         ('share/' + package_name + '/config/graphs', glob('config/graphs/*.yaml')),
+        ('share/' + package_name + '/config/dds', glob('config/dds/*.xml')),
+        ('share/' + package_name + '/config/verify', glob('config/verify/*.yaml')),
     ],
     package_data={package_name: ['data/**/*']},
     include_package_data=True,

@@ -65,15 +65,10 @@ DDS_PROFILE = 'lsmetro_fastdds.xml'
 
 def dds_profile_path() -> Path | None:
     """The package's Fast DDS transport profile (config/dds/), installed or in the source tree."""
-    candidates = [Path(__file__).resolve().parents[2] / 'config' / 'dds' / DDS_PROFILE]
-    try:
-        from ament_index_python.packages import get_package_share_directory
+    from lsmetro_ros.sim.scenario import config_dir
 
-        candidates.insert(0, Path(get_package_share_directory('lsmetro_ros')) / 'config' /
-                          'dds' / DDS_PROFILE)
-    except Exception:  # noqa: BLE001 - not installed as an ament package
-        pass
-    return next((c for c in candidates if c.is_file()), None)
+    path = config_dir() / 'dds' / DDS_PROFILE
+    return path if path.is_file() else None
 
 
 def dds_profile_env() -> dict[str, str]:

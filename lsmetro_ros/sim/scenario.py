@@ -37,17 +37,22 @@ INSTRUMENT_TYPES = ('laser_tracker', 'igps', 'structured_light_scanner', 'agv_ro
 
 
 def config_dir() -> Path:
-    """The package's ``config/`` folder (source tree or installed share)."""
+    """The package's ``config/`` folder: the source tree (editable install), else the
+    installed share folder (``share/lsmetro_ros/config``: colcon through the ament index,
+    or pip's data files under ``sys.prefix``)."""
     if _CONFIG.is_dir():
         return _CONFIG
-    try:  # installed: share/lsmetro_ros/config
-        import sys
-        share = Path(sys.prefix) / 'share' / 'lsmetro_ros' / 'config'
-        if share.is_dir():
-            return share
-    except Exception:  # pragma: no cover
+    candidates = []
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        candidates.append(Path(get_package_share_directory('lsmetro_ros')) / 'config')
+    except Exception:  # noqa: BLE001 - no ament index, or the package is not in it
         pass
-    return _CONFIG
+    import sys
+
+    candidates.append(Path(sys.prefix) / 'share' / 'lsmetro_ros' / 'config')
+    return next((c for c in candidates if c.is_dir()), _CONFIG)
 
 
 def _resolve(name_or_path, sub: str) -> Path:

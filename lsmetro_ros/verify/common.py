@@ -17,8 +17,9 @@ from typing import Any
 import numpy as np
 
 from lsmetro_ros.errors import FileFormatError, InputError
+from lsmetro_ros.sim.scenario import config_dir
 
-CONFIG_DIR = Path(__file__).resolve().parents[2] / 'config' / 'verify'
+CONFIG_DIR = config_dir() / 'verify'
 
 
 @dataclass
