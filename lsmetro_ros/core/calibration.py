@@ -280,7 +280,9 @@ class MnctPosition:
     tracker_ics : {nest_id: (xyz, cov)} ICS nests in the station frame while the scanner
         rested at this position, repeats fused.
     scanner : {target_id: (xyz, cov)} sphere centres in the scanner frame, scans fused.
-    n_scans : scans used.
+    n_scans : scans used; scan_times : their stamps (ns).
+    candidates : id orders of the first scan's centres that fit the target rigidly (a
+        symmetric target has several; :func:`resolve_symmetry` picks one).
     """
 
     station: str
@@ -288,6 +290,8 @@ class MnctPosition:
     tracker_ics: dict
     scanner: dict
     n_scans: int = 0
+    scan_times: list = field(default_factory=list)
+    candidates: list = field(default_factory=list)
 
 
 @dataclass
@@ -443,7 +447,7 @@ def mnct_data_from_events(events, certificates: dict, *, min_inliers: int = 200,
         elif topic == '/scanner/points':
             n = interval(t)
             if n is not None:
-                scans.setdefault(n, []).append(_cloud_points(p))
+                scans.setdefault(n, []).append((int(t), _cloud_points(p)))
     positions = []
     n_total = sum(len(v) for v in scans.values())
     done = 0
@@ -455,7 +459,7 @@ def mnct_data_from_events(events, certificates: dict, *, min_inliers: int = 200,
         if len(ics) < 3 or st not in mnct_obs:
             continue
         per_scan = []
-        for pts in scans[n]:
+        for _, pts in scans[n]:
             fits = fit_spheres(pts, nominal_radius=radius, known_radius=True,
                                min_inliers=min_inliers)
             per_scan.append(fits)
@@ -473,12 +477,9 @@ def mnct_data_from_events(events, certificates: dict, *, min_inliers: int = 200,
                 if d[j] < 0.5e-3:
                     groups.setdefault(int(ids[j]), []).append((f.centre, f.cov_centre))
         scanner = {tid: _fuse(v) for tid, v in groups.items()}
-        pos = MnctPosition(st, {tid: _fuse(v) for tid, v in mnct_obs[st].items()}, ics,
-                           scanner, len(per_scan))
-        pos.candidates = [c[0] for c in cand]  # id orders for the reference centres
-        pos.reference = ref
-        pos.groups_raw = groups
-        positions.append(pos)
+        positions.append(MnctPosition(
+            st, {tid: _fuse(v) for tid, v in mnct_obs[st].items()}, ics, scanner, len(per_scan),
+            scan_times=[t for t, _ in scans[n]], candidates=[c[0] for c in cand]))
     if not positions:
         raise DegenerateError('calibration run: no position with scans, >= 3 ICS nests and '
                               'tracker MNCT measurements (too few poses)')
@@ -711,14 +712,8 @@ def mnct_truth_values(data: MnctData, truth: dict) -> dict:
     """True values of the ``lsmetro`` adjustment's unknowns from a truth dict (sim only)."""
     X = np.asarray(truth['calibration']['T_ics_scanner'], float)
     frames = {k[len('T_world_'):]: np.asarray(v, float) for k, v in truth['frames'].items()}
-    art = next(a for a in truth['artifacts'].values() if 'T_world_artifact' in a and
-               any(int(t['id']) in data.mnct_nominal for t in truth['targets']))
-    mn_art = None
-    for name, a in truth['artifacts'].items():
-        if name.startswith('mnct'):
-            mn_art = a
-    art = mn_art or art
-    T_w_m = np.asarray(art['T_world_artifact'], float)
+    name = next(n for n in truth['artifacts'] if n.startswith('mnct'))
+    T_w_m = np.asarray(truth['artifacts'][name]['T_world_artifact'], float)
     tgt = {int(t['id']): np.asarray(t['xyz'], float) for t in truth['targets']}
     poses, points = {'X': X}, {}
     T_m_w = invert(T_w_m)
@@ -729,30 +724,12 @@ def mnct_truth_values(data: MnctData, truth: dict) -> dict:
     for st in {p.station for p in data.positions}:
         poses[f'mnct:{st}'] = invert(frames[st]) @ T_w_m
     scans = truth.get('scans', [])
+    stamps = np.array([int(s_['stamp_ns']) for s_ in scans])
     for k, pos in enumerate(data.positions):
-        T_w_s = np.asarray(scans[pos.scan_index]['T_world_scanner'], float) \
-            if hasattr(pos, 'scan_index') else None
-        if T_w_s is None:
-            # the true ICS pose from the true scanner-to-MNCT geometry at this position
-            T_w_s = _true_scanner_pose(pos, truth, data, T_w_m)
+        j = int(np.argmin(np.abs(stamps - pos.scan_times[0])))
+        T_w_s = np.asarray(scans[j]['T_world_scanner'], float)
         poses[f'ics{k}'] = invert(frames[pos.station]) @ T_w_s @ invert(X)
     return {'poses': poses, 'points': points}
-
-
-def _true_scanner_pose(pos, truth, data, T_w_m):
-    """The true scanner pose of a position: the truth scan whose true sphere centres best
-    match this position's measured ones."""
-    tgt = {int(t['id']): np.asarray(t['xyz'], float) for t in truth['targets']}
-    ids = sorted(pos.scanner)
-    meas = np.array([pos.scanner[i][0] for i in ids])
-    world = np.array([tgt[i] for i in ids])
-    best, err = None, np.inf
-    for s in truth.get('scans', []):
-        T = np.asarray(s['T_world_scanner'], float)
-        e = np.abs(transform_points(invert(T), world) - meas).max()
-        if e < err:
-            best, err = T, e
-    return best
 
 
 def paper_error(result: CalibrationResult) -> dict:
@@ -1194,15 +1171,16 @@ def igps_truth_values(data: IgpsData, truth: dict) -> dict:
     art = next(a for n, a in truth['artifacts'].items() if n.startswith('board'))
     T_w_b = np.asarray(art['T_world_artifact'], float)
     tgt = {int(t['id']): np.asarray(t['xyz'], float) for t in truth['targets']}
-    scans = {int(s['stamp_ns']): np.asarray(s['T_world_scanner'], float)
-             for s in truth['scans']}
+    stamps = np.array([int(s_['stamp_ns']) for s_ in truth['scans']])
     poses = {'X': X, 'board': T_igps_w @ T_w_b}
     points = {f'b{i}': transform_points(invert(T_w_b), tgt[i][None])[0]
               for i in data.board_nominal}
     for r in truth.get('igps_receivers_ics', []):
         points[f'r{int(r["id"])}'] = np.asarray(r['xyz'], float)
     for j, d in enumerate(data.dwells):
-        poses[f'ics{j}'] = T_igps_w @ scans[d.t_ns] @ invert(X)
+        k = int(np.argmin(np.abs(stamps - d.t_ns)))
+        T_w_s = np.asarray(truth['scans'][k]['T_world_scanner'], float)
+        poses[f'ics{j}'] = T_igps_w @ T_w_s @ invert(X)
     return {'poses': poses, 'points': points}
 
 
