@@ -143,18 +143,19 @@ class FeatureFit:
 
 
 def fit_cloud_features(points, *, sphere_radius: float | None = None,
-                       detect_holes: bool = True, hole_radius_max: float = 0.0125,
+                       detect_holes: bool = True, hole_radius_max: float = 0.0135,
                        scanner_sigma: float | None = None) -> list[FeatureFit]:
-    """Sphere centres (RLSHS §3.2) and, failing those, a hole centre (§5.5) in one cloud.
+    """Sphere centres (RLSHS §3.2) and, failing those, hole centres (§5.5) in one cloud.
 
     points : (N, 3) m, any frame (the result is in the same frame).
     sphere_radius : nominal sphere radius (m); None skips the sphere search.
-    detect_holes : look for a circular hole in a plane patch when no sphere is found.
-    hole_radius_max : holes wider than this (m) are refused (RLSHS KLFs: 1-25 mm).
+    detect_holes : look for circular holes in a plane patch when no sphere is found.
+    hole_radius_max : holes wider than this (m) are refused (RLSHS KLFs: 1-25 mm wide,
+        and a sampled edge reads about half a sample spacing wide).
     scanner_sigma : per-point noise (m) for the fits' covariance; None: a posteriori.
     A cloud with no feature gives an empty list (not an error).
     """
-    from lsmetro_ros.core.features import fit_hole
+    from lsmetro_ros.core.features import fit_holes
     from lsmetro_ros.core.sphere_fit import fit_spheres
     from lsmetro_ros.errors import DegenerateError
 
@@ -172,12 +173,11 @@ def fit_cloud_features(points, *, sphere_radius: float | None = None,
             pass
     if not out and detect_holes and pts.shape[0] >= 50:
         try:
-            h = fit_hole(pts)
+            holes = fit_holes(pts, max_radius=hole_radius_max)
         except DegenerateError:
-            h = None
-        if h is not None and 0 < h.radius <= hole_radius_max:
-            out.append(FeatureFit('hole', h.centre, h.cov_centre, float(h.radius),
-                                  int(h.n_edge), float(h.rms)))
+            holes = []
+        out += [FeatureFit('hole', h.centre, h.cov_centre, float(h.radius), int(h.n_edge),
+                           float(h.rms)) for h in holes]
     return out
 
 

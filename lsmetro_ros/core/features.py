@@ -8,6 +8,13 @@ and fits the circle by geometric least squares.  The centre comes back in 3D wit
 
 The edge of a sampled hole is the ring of the points nearest to it; with a sample spacing
 ``h`` its radius is biased by about ``+h/2`` but the centre is not (by symmetry).
+
+:func:`fit_holes` finds every hole of a patch from its boundary instead: the points whose
+neighbours leave an angular gap are boundary points; those near the outline of the scan
+(the field of view's border, which is no hole) are dropped; the rest fall into one
+connected ring per hole, and each ring gets the geometric circle fit.  A hole that the
+field of view cuts keeps the arc that was seen (its covariance says how well that arc
+fixes the centre), where an empty-circle search would have been pulled off by the cut.
 """
 from __future__ import annotations
 
@@ -18,7 +25,7 @@ import numpy as np
 from lsmetro_ros.core.se3 import as_points
 from lsmetro_ros.errors import DegenerateError, InputError
 
-__all__ = ['HoleFit', 'fit_plane', 'fit_circle_2d', 'fit_hole']
+__all__ = ['HoleFit', 'fit_plane', 'fit_circle_2d', 'fit_hole', 'fit_holes']
 
 
 @dataclass
@@ -152,3 +159,87 @@ def fit_hole(points, *, nominal_radius: float | None = None, plane_threshold: fl
     cov = B @ cov2 @ B.T + var_n * np.outer(nrm, nrm)
     return HoleFit(centre=centre, normal=nrm, radius=r2, cov_centre=0.5 * (cov + cov.T),
                    n_edge=int(edge.shape[0]), rms=rms, plane_rms=prms)
+
+
+def _boundary_mask(uv: np.ndarray, tree, *, k: int = 12, min_gap: float = np.pi / 2):
+    """(N,) bool: points of a 2D sample whose k nearest neighbours leave an angular gap
+    wider than ``min_gap`` (rad), i.e. points on an edge of the sampled region."""
+    _, idx = tree.query(uv, k=k + 1)
+    d = uv[idx[:, 1:]] - uv[:, None, :]
+    ang = np.sort(np.arctan2(d[..., 1], d[..., 0]), axis=1)
+    gaps = np.diff(np.concatenate([ang, ang[:, :1] + 2 * np.pi], axis=1), axis=1)
+    return gaps.max(axis=1) > min_gap
+
+
+def fit_holes(points, *, plane_threshold: float = 1e-4, min_radius: float | None = None,
+              max_radius: float = 0.0135, min_edge_points: int = 12, min_arc_deg: float = 150.0,
+              seed: int = 0) -> list[HoleFit]:
+    """Every circular hole in a scanned plane patch (N, 3), metres, largest first.
+
+    The plane as :func:`fit_hole`; the holes from the boundary points (module docstring).
+    min_radius / max_radius : the accepted hole radii (m; default min: 3 sample spacings);
+    min_arc_deg : the angular extent of the edge that must have been seen.
+    Returns an empty list when the patch has no hole; raises ``DegenerateError`` when it is
+    not a plane patch (too few points).
+    """
+    import open3d as o3d
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import ConvexHull, cKDTree
+
+    p = as_points(points, 'points')
+    if p.shape[0] < 50:
+        raise DegenerateError(f'hole fit: too few points ({p.shape[0]})')
+    o3d.utility.random.seed(int(seed))
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p))
+    _, inl = pcd.segment_plane(distance_threshold=plane_threshold, ransac_n=3,
+                               num_iterations=300)
+    pl = p[np.asarray(inl)]
+    if pl.shape[0] < 50:
+        raise DegenerateError(f'hole fit: too few plane points ({pl.shape[0]})')
+    m, nrm, prms, var_n = fit_plane(pl)
+    a = np.eye(3)[np.argmin(np.abs(nrm))]
+    e1 = np.cross(nrm, a)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(nrm, e1)
+    B = np.stack([e1, e2], axis=1)
+    uv = (pl - m) @ B
+    tree = cKDTree(uv)
+    spacing = float(np.median(tree.query(uv, k=2)[0][:, 1]))
+    r_min = 3.0 * spacing if min_radius is None else float(min_radius)
+    edge = _boundary_mask(uv, tree)
+    hull = ConvexHull(uv)
+    to_hull = -(uv @ hull.equations[:, :2].T + hull.equations[:, 2]).max(axis=1)
+    cand = np.flatnonzero(edge & (to_hull > 3.0 * spacing))
+    if cand.size < min_edge_points:
+        return []
+    pairs = cKDTree(uv[cand]).query_pairs(3.0 * spacing, output_type='ndarray')
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
+                       shape=(cand.size, cand.size))
+    n_comp, label = connected_components(graph, directed=False)
+    out = []
+    for c in range(n_comp):
+        ring = uv[cand[label == c]]
+        if ring.shape[0] < min_edge_points:
+            continue
+        try:
+            c2, r2, cov2, rms = fit_circle_2d(ring)
+        except DegenerateError:
+            continue
+        if not (r_min <= r2 <= max_radius) or rms > max(0.1 * r2, 2.0 * spacing):
+            continue
+        ang = np.sort(np.arctan2(ring[:, 1] - c2[1], ring[:, 0] - c2[0]))
+        gaps = np.diff(np.concatenate([ang, ang[:1] + 2 * np.pi]))
+        if np.degrees(2 * np.pi - gaps.max()) < min_arc_deg:
+            continue
+        # the hole must be empty: well inside the circle at most a few stray points (sparse
+        # outliers that fall on the plane), not the 1 % of a sampled disc
+        r_in = max(r2 - 2.0 * spacing, 0.0)
+        inside = tree.query_ball_point(c2, r_in, return_length=True)
+        if inside > 2 + 0.01 * np.pi * r_in ** 2 / spacing ** 2:
+            continue
+        cov = B @ cov2 @ B.T + var_n * np.outer(nrm, nrm)
+        out.append(HoleFit(centre=m + B @ c2, normal=nrm, radius=r2,
+                           cov_centre=0.5 * (cov + cov.T), n_edge=int(ring.shape[0]), rms=rms,
+                           plane_rms=prms))
+    return sorted(out, key=lambda h: -h.radius)

@@ -37,7 +37,7 @@ DEFAULTS = {
     'pose_topic': '/global/scanner_pose',
     'sphere_radius_m': 0.00635,
     'detect_holes': True,
-    'hole_radius_max_m': 0.0125,
+    'hole_radius_max_m': 0.0135,
     'scanner_sigma_m': 0.0,
     'gate_m': 0.002,
     'calibration_file': '',
