@@ -3,7 +3,7 @@ version: 1
 provenance:
   method: CMM certificates of the simulated artifacts
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T19:36:41+00:00'
+  time_utc: '2026-12-14T20:11:21+00:00'
   inputs: {}
 scenario: chen-lengths
 artifacts:

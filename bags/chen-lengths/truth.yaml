@@ -3,11 +3,11 @@ version: 1
 provenance:
   method: lsmetro simulate (ground truth)
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T19:36:41+00:00'
+  time_utc: '2026-12-14T20:11:20+00:00'
   inputs: {}
   scenario: chen-lengths
   seed: 0
-  bag_mcap_sha256: {chen-lengths.mcap: b8b239e2485163490db5b4c63fe580113261f72d463748612a2b64ae3b010c41}
+  bag_mcap_sha256: {chen-lengths.mcap: 744ec58aae21bbf7ea5ef025f31de082aa25c327ef602aa79a0ada4363c4c05c}
 scenario: chen-lengths
 seed: 0
 world_frame: world

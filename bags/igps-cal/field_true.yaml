@@ -37,8 +37,8 @@ residuals: {}
 provenance:
   method: truth
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T19:36:55+00:00'
+  time_utc: '2026-12-14T20:11:32+00:00'
   inputs: {}
   scenario: igps-cal
   seed: 0
-  bag_mcap_sha256: {igps-cal.mcap: afcdb290539238e9fdd06307012929b724cf0ba17d64d966e021fa86a0cdea9b}
+  bag_mcap_sha256: {igps-cal.mcap: 06c0973e39ee9436ad031411fcb80d91bdbaebbc394ceef45e33e975335c9a49}

@@ -20,8 +20,8 @@ residuals: {}
 provenance:
   method: truth
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T19:37:06+00:00'
+  time_utc: '2026-12-14T20:11:43+00:00'
   inputs: {}
   scenario: rlshs-field
   seed: 0
-  bag_mcap_sha256: {rlshs-field.mcap: 7f3c60d8f3c6af5b5faf592420861e154ed0afed51c21c009b70f3fab693a612}
+  bag_mcap_sha256: {rlshs-field.mcap: 5f58a8d5620e82cd837b33e270082a0bc3999643c63ec90daab7bc0859bff66d}

@@ -63,8 +63,8 @@ residuals: {}
 provenance:
   method: truth
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T19:37:21+00:00'
+  time_utc: '2026-12-14T20:11:57+00:00'
   inputs: {}
   scenario: rlshs-inspection
   seed: 0
-  bag_mcap_sha256: {rlshs-inspection.mcap: 000128305dc03eab7a4d089a16d01a521ebf2905689a41734cb42fd21c7d4127}
+  bag_mcap_sha256: {rlshs-inspection.mcap: cc4851525defb07b3e3ef6f55f2f39cefcd026b33c5ca837f076dfde92a2446e}

@@ -3,11 +3,11 @@ version: 1
 provenance:
   method: lsmetro simulate (ground truth)
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T19:37:36+00:00'
+  time_utc: '2026-12-14T20:12:10+00:00'
   inputs: {}
   scenario: rlshs-mnct
   seed: 0
-  bag_mcap_sha256: {rlshs-mnct.mcap: 6331583132c43c041b19d6bf8dfbc73b805e8e7dbc79594da3a400a025ef50f3}
+  bag_mcap_sha256: {rlshs-mnct.mcap: 4d644f872db0f96911edce869ece1e6526fe22e5e7a03c340a3896587e0ca752}
 scenario: rlshs-mnct
 seed: 0
 world_frame: world

@@ -20,8 +20,8 @@ residuals: {}
 provenance:
   method: truth
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T19:37:48+00:00'
+  time_utc: '2026-12-14T20:12:23+00:00'
   inputs: {}
   scenario: rlshs-sse
   seed: 0
-  bag_mcap_sha256: {rlshs-sse.mcap: a3c48d553ec09297fac5ed10622623fb9292687cc7a2deeb08228d0f7732b43a}
+  bag_mcap_sha256: {rlshs-sse.mcap: 34775280d2b1480702cfe4681cbb64d26378f11cf583ffe3ceb9966b1193b9d0}
