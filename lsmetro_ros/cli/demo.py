@@ -24,7 +24,7 @@ Every step prints progress; the run can be repeated over its old output (each st
 files are replaced atomically, its bags rewritten).  Example::
 
     lsmetro demo --out demo_out
-    lsmetro demo --out demo_out --seed 3 --quick
+    lsmetro demo --out demo_out --seed 3
 """
 from __future__ import annotations
 
@@ -68,8 +68,6 @@ def register(sub) -> None:
     p.add_argument('--seed', type=int, default=0, help='simulation seed (default 0)')
     p.add_argument('--rate', type=float, default=50.0,
                    help='sim seconds per wall second of the live steps (default 50)')
-    p.add_argument('--quick', action='store_true',
-                   help='shorter runs (fewer SSE placements and inspection stations)')
     p.set_defaults(func=run)
 
 
@@ -100,14 +98,12 @@ def _fresh(path: Path) -> Path:
 
 
 def run(args) -> int:
-    summary = run_demo(args.out, cell=args.scenario, seed=args.seed, rate=args.rate,
-                       quick=args.quick)
+    summary = run_demo(args.out, cell=args.scenario, seed=args.seed, rate=args.rate)
     print(format_summary(summary))
     return 0 if summary.get('passed', False) else 1
 
 
-def run_demo(out, *, cell: str = 'rlshs', seed: int = 0, rate: float = 50.0,
-             quick: bool = False) -> dict[str, Any]:
+def run_demo(out, *, cell: str = 'rlshs', seed: int = 0, rate: float = 50.0) -> dict[str, Any]:
     """Run the four steps into ``out``; returns the summary (also ``out/summary.json``)."""
     from lsmetro_ros.io.fileio import write_json_atomic
 
@@ -155,7 +151,7 @@ def run_demo(out, *, cell: str = 'rlshs', seed: int = 0, rate: float = 50.0,
     log(f'4/4 verification: sphere spacing ({spec["sse"]}), transfer, key features')
     _cli(['simulate', spec['sse'], '--out', str(_fresh(bags / 'sse')), '--seed', s,
           '--rate', str(rate), '--force', '--quiet'], 'verification (simulate SSE)')
-    verification = verify_and_report(out, spec, live, quick=quick, log=log)
+    verification = verify_and_report(out, spec, live, seed=seed, log=log)
     timings['verification_s'] = time.monotonic() - t
 
     summary = {'cell': cell, 'seed': seed, 'out': str(out), 'timings_s': timings,
@@ -307,14 +303,15 @@ def _wait_for_pipeline(n_clouds: int, *, start_ns: int, timeout_s: float, log) -
 
 # --- step 4 -----------------------------------------------------------------------------
 
-def verify_and_report(out: Path, spec: dict, live: dict, *, quick: bool, log) -> dict:
+def verify_and_report(out: Path, spec: dict, live: dict, *, seed: int, log) -> dict:
     """Step 4: SSE and transfer (lsmetro_ros.verify), key features against truth, report."""
     from lsmetro_ros.verify.inspection import verify_and_report as verify
 
-    res = verify(out / 'report', field_file=out / 'field.yaml', calib_file=out / 'calibration.yaml',
-                 inspection_bag=live['global_bag'],
+    res = verify(out / 'report', field_file=out / 'field.yaml',
+                 calib_file=out / 'calibration.yaml', inspection_bag=live['global_bag'],
                  truth=Path(live['raw_bag']) / 'truth.yaml',
                  field_report=out / 'field_report.json', sse_bag=out / 'bags' / 'sse',
+                 sse_seed=seed,
                  progress=lambda m: log(f'4/4 {m}'))
     sse = res.get('sse') or {}
     transfer = res.get('transfer') or {}
