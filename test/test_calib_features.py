@@ -57,3 +57,18 @@ def test_hole_far_from_nominal_refused():
     pts, _ = _patch(rng)
     with pytest.raises(DegenerateError, match='far from nominal'):
         fit_hole(pts, nominal_radius=0.006)
+
+
+@pytest.mark.xfail(strict=True, reason='known: the hole-centre covariance is a-posteriori from '
+                   'the edge residuals, but the edge error is grid quantization, not white '
+                   'noise: the scatter is ~3-4x the reported variance (docs/calibration.md)')
+def test_hole_centre_covariance_matches_scatter():
+    rng = np.random.default_rng(11)
+    errs, covs = [], []
+    for _ in range(25):
+        pts, c_true = _patch(rng)
+        f = fit_hole(pts, nominal_radius=0.003)
+        errs.append(f.centre - c_true)
+        covs.append(f.cov_centre)
+    ratio = np.var(errs, axis=0) / np.diag(np.mean(covs, axis=0))
+    assert np.all(ratio < 2.0), ratio
