@@ -19,7 +19,11 @@ sse:                          # VDI/VDE 2634-3 sphere spacing as RLSHS section 5
 transfer:                     # station transfer error of the GCPs, RLSHS Table 6
   scenario: rlshs-field
   method: lsmetro
-  mpe_limit_mm: 0.1           # pass when every GCP's transfer error is within this
+  mpe_limit_mm: 0.2           # pass when every GCP's transfer error is within this: the
+                              # paper's 0.2 mm threshold (a single station's measurement at
+                              # ~10 m has ~30 um per axis; over ~120 GCP sightings the largest
+                              # transfer error of a correct field reaches ~0.1 mm: 20 seeds
+                              # gave lsmetro MPE 0.107 mm on average)
 calibration:                  # RLSHS section 5.2 / Fig. 11 (rlshs-mnct run per seed)
   scenario: rlshs-mnct
   grid_spacing_m: 2.0e-4

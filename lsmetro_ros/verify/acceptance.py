@@ -122,7 +122,7 @@ def transfer_test(*, bag=None, scenario: str | None = 'rlshs-field', seed: int =
 
     cfg = cm.load_config(config).get('transfer', {})
     method = method or cfg.get('method', 'lsmetro')
-    lim = float(mpe_limit_mm if mpe_limit_mm is not None else cfg.get('mpe_limit_mm', 0.1))
+    lim = float(mpe_limit_mm if mpe_limit_mm is not None else cfg.get('mpe_limit_mm', 0.2))
     events, cell = _source(bag, scenario, seed)
     meas = fb.measurements_from_rows(cm.tracker_rows(events))
     T_true = np.array([cell.T_world[n] for n in meas.station_names])

@@ -214,7 +214,7 @@ def verify_and_report(out_dir, *, field_file, calib_file, inspection_bag=None,
             'per_station': t['results']['per_station']}}}}
     tcfg = cfg.get('transfer', {})
     if rep is not None and rep.get('methods'):
-        lim = float(tcfg.get('mpe_limit_mm', 0.1))
+        lim = float(tcfg.get('mpe_limit_mm', 0.2))
         main = rep.get('method') or fld.method
         main = main if main in rep['methods'] else next(iter(rep['methods']))
         chk = transfer_check(rep['methods'][main]['transfer_error_mm'], mpe_limit_m=lim * 1e-3)
