@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from lsmetro_ros.core.plain import to_plain as _plain
 from lsmetro_ros.errors import InputError, LsmetroError
 
 INSTRUMENTS = ('laser_tracker', 'igps', 'scanner', 'agv_robot')
@@ -367,20 +368,6 @@ def _optional(cell, method: str):
         return None
 
 
-def _plain(obj):
-    import numpy as np
-
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
 
 
 class _Progress:

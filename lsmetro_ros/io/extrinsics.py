@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from lsmetro_ros.core.plain import to_plain as _plain
 from lsmetro_ros.core.se3 import check_transform
 from lsmetro_ros.errors import FileFormatError, InputError
 from lsmetro_ros.io.fileio import load_yaml, write_yaml_atomic
@@ -213,14 +214,3 @@ def read_field(path) -> Field:
     )
 
 
-def _plain(obj):
-    """Numpy scalars/arrays to plain Python, recursively (for YAML)."""
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj

@@ -15,7 +15,6 @@ Example::
 """
 from __future__ import annotations
 
-import rclpy
 from rclpy.node import Node
 
 from lsmetro_ros.io.messages import message_class
@@ -45,15 +44,7 @@ def main(args=None):
     from lsmetro_ros.nodes.globalizer import apply_dds_profile
 
     apply_dds_profile()
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = RelayNode()
-        C.spin_until_shutdown(node)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    C.run_node(RelayNode, args)
 
 
 if __name__ == '__main__':

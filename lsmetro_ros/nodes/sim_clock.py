@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import time
 
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
@@ -113,15 +112,7 @@ def _stamp(t_ns: int):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimClockNode()
-        C.spin_until_shutdown(node)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    C.run_node(SimClockNode, args)
 
 
 if __name__ == '__main__':

@@ -33,6 +33,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from lsmetro_ros.core.plain import to_plain as _plain
 from lsmetro_ros.core.se3 import invert, transform_points
 from lsmetro_ros.errors import FileFormatError, InputError
 from lsmetro_ros.io.extrinsics import Calibration, Field, Station
@@ -55,16 +56,6 @@ class Event(NamedTuple):
     payload: Any
 
 
-def _plain(obj):
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
 
 
 class Cell:

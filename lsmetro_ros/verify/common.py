@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from lsmetro_ros.core.plain import to_plain as _plain
 from lsmetro_ros.errors import FileFormatError, InputError
 from lsmetro_ros.sim.scenario import config_dir
 
@@ -54,16 +55,6 @@ def _num(x):
     return x if np.isfinite(x) else None
 
 
-def _plain(o):
-    if isinstance(o, dict):
-        return {str(k): _plain(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_plain(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    return o
 
 
 def missing(paper: str, metric: str, paper_value, what: str, unit: str = 'mm') -> Row:
