@@ -368,8 +368,6 @@ def _optional(cell, method: str):
         return None
 
 
-
-
 class _Progress:
     def __init__(self, on: bool):
         self.on = on
