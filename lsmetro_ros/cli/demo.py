@@ -337,8 +337,11 @@ def format_summary(summary: dict) -> str:
     lines.append(f'  inspection: {insp.get("globalized", 0)}/{insp.get("clouds_in", 0)} clouds '
                  f'globalized live, {insp.get("dropped", 0)} dropped')
     feats = summary.get('features') or {}
-    if isinstance(feats, dict) and feats:
-        lines.append('  key features: ' + ', '.join(f'{k} {v}' for k, v in feats.items()
-                                                     if not isinstance(v, (list, dict))))
+    if isinstance(feats, dict) and feats.get('n'):
+        lines.append(f'  key features (RLSHS Table 8): {feats.get("matched", 0)} of '
+                     f'{feats["n"]} matched to truth, centre error RMS '
+                     f'{feats.get("rms_error_mm", float("nan")):.3f} mm, max '
+                     f'{feats.get("max_error_mm", float("nan")):.3f} mm, normalised-error '
+                     f'chi-square p = {feats.get("chi2_p", float("nan")):.3g}')
     lines.append(f'  report: {summary.get("report")}')
     return '\n'.join(lines)
