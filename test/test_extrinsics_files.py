@@ -41,3 +41,15 @@ def test_bad_files_are_named(tmp_path):
     p.write_text('{: not yaml')
     with pytest.raises(FileFormatError, match='not valid YAML'):
         ex.read_field(p)
+
+
+def test_atomic_write_gives_the_usual_file_mode(tmp_path):
+    import os
+
+    from lsmetro_ros.io.fileio import atomic_write_text
+
+    p = atomic_write_text(tmp_path / 'a.txt', 'x')
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert (p.stat().st_mode & 0o777) == (0o666 & ~mask)
+    assert not [q for q in tmp_path.iterdir() if q.name.startswith('.')]
