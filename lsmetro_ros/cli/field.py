@@ -71,9 +71,13 @@ def register(sub) -> None:
     s.set_defaults(func=run_study)
 
 
-def _common_options(p) -> None:
-    from lsmetro_ros.core.fieldbuild import DATUMS, METHODS
+#: core.fieldbuild's METHODS and DATUMS (a test keeps them equal); not imported here, so
+#: that ``lsmetro --help`` does not load scipy.stats
+METHODS = ('lsmetro', 'rlshs', 'single-constraint', 'best-fit')
+DATUMS = ('station1', 'free')
 
+
+def _common_options(p) -> None:
     p.add_argument('--method', default='lsmetro', choices=METHODS,
                    help='the method whose result goes to the field file')
     p.add_argument('--datum', default='station1', choices=DATUMS)
