@@ -58,15 +58,15 @@ def run(args) -> int:
         print('\n'.join(list_nodes()))
         return 0 if args.list else 2
     main = node_main(args.node)
-    main(args=[f'lsmetro_ros/{args.node}'] + list(args.ros_args))
-    return 0
+    return int(main(args=[f'lsmetro_ros/{args.node}'] + list(args.ros_args)) or 0)
 
 
 if __name__ == '__main__':  # python -m lsmetro_ros.cli.run NODE ... (used by lsmetro launch)
     from lsmetro_ros.errors import LsmetroError
 
     try:
-        node_main(sys.argv[1])(args=[f'lsmetro_ros/{sys.argv[1]}'] + sys.argv[2:])
+        sys.exit(int(node_main(sys.argv[1])(args=[f'lsmetro_ros/{sys.argv[1]}'] + sys.argv[2:])
+                     or 0))
     except LsmetroError as e:
         print(f'error: {e}', file=sys.stderr)
         sys.exit(1)

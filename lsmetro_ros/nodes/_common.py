@@ -269,16 +269,32 @@ class SimInstrumentNode(Node):
             self.diag.publish(stamp_ns=now_ns)
 
 
-def run_node(node_cls, args=None) -> None:
-    """``main`` of a node: init, construct, spin until shutdown, destroy, shutdown."""
+def run_node(node_cls, args=None) -> int:
+    """``main`` of a node: init, construct, spin until shutdown, destroy, shutdown.
+
+    A node that refuses to start (an :class:`~lsmetro_ros.errors.LsmetroError` from its
+    constructor: a bad parameter, a missing or invalid file) prints one ``error: ...`` line
+    and gives exit code 1, as ``ros2 run`` users expect; returns the exit code.
+    """
+    import sys
+
+    from lsmetro_ros.errors import LsmetroError
+
     rclpy.init(args=args)
     node = None
     try:
         node = node_cls()
         spin_until_shutdown(node)
+    except LsmetroError as e:
+        if node is not None:
+            raise
+        name = node_cls.__module__.rsplit('.', 1)[-1]
+        print(f'error: {name}: {e}', file=sys.stderr)
+        return 1
     except KeyboardInterrupt:   # Ctrl-C while the node was still being built
         pass
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    return 0

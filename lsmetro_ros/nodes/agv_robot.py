@@ -37,8 +37,8 @@ class AgvRobotNode(C.SimInstrumentNode):
         return self.cell_instruments if self.params['publish_truth'] else ('agv_robot',)
 
 
-def main(args=None) -> None:
-    C.run_node(AgvRobotNode, args)
+def main(args=None) -> int:
+    return C.run_node(AgvRobotNode, args)
 
 
 if __name__ == '__main__':

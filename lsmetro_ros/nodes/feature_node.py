@@ -184,8 +184,8 @@ def features_array(features) -> np.ndarray:
          'feature_id': ('u4', [f.feature_id for f in features])})
 
 
-def main(args=None) -> None:
-    C.run_node(FeatureNode, args)
+def main(args=None) -> int:
+    return C.run_node(FeatureNode, args)
 
 
 if __name__ == '__main__':

@@ -239,8 +239,8 @@ def gcps_array(fld) -> np.ndarray:
         {'gcp_id': ('u4', [i for i, _ in items])})
 
 
-def main(args=None) -> None:
-    C.run_node(FieldBuilder, args)
+def main(args=None) -> int:
+    return C.run_node(FieldBuilder, args)
 
 
 if __name__ == '__main__':

@@ -23,7 +23,6 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 import time
 from pathlib import Path
 
-import rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
@@ -326,24 +325,9 @@ class GlobalizerNode(Node):
         self.diag.publish()
 
 
-def main(args=None):
-    import sys
-
+def main(args=None) -> int:
     apply_dds_profile()
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = GlobalizerNode()
-        except LsmetroError as e:
-            print(f'error: globalizer: {e}', file=sys.stderr)
-            return 1
-        C.spin_until_shutdown(node)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return C.run_node(GlobalizerNode, args)
 
 
 if __name__ == '__main__':

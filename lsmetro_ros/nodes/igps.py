@@ -31,8 +31,8 @@ class IgpsNode(C.SimInstrumentNode):
         super().__init__('igps', cell=cell, **kwargs)
 
 
-def main(args=None) -> None:
-    C.run_node(IgpsNode, args)
+def main(args=None) -> int:
+    return C.run_node(IgpsNode, args)
 
 
 if __name__ == '__main__':

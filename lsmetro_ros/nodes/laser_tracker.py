@@ -31,8 +31,8 @@ class LaserTrackerNode(C.SimInstrumentNode):
         super().__init__('laser_tracker', cell=cell, **kwargs)
 
 
-def main(args=None) -> None:
-    C.run_node(LaserTrackerNode, args)
+def main(args=None) -> int:
+    return C.run_node(LaserTrackerNode, args)
 
 
 if __name__ == '__main__':

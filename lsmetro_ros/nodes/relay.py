@@ -40,11 +40,11 @@ class RelayNode(Node):
         self.count += 1
 
 
-def main(args=None):
+def main(args=None) -> int:
     from lsmetro_ros.nodes.globalizer import apply_dds_profile
 
     apply_dds_profile()
-    C.run_node(RelayNode, args)
+    return C.run_node(RelayNode, args)
 
 
 if __name__ == '__main__':

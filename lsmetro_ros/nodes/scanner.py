@@ -54,8 +54,8 @@ class ScannerNode(C.SimInstrumentNode):
         return {'frame_id': payload['frame_id'], 'cloud': cloud}
 
 
-def main(args=None) -> None:
-    C.run_node(ScannerNode, args)
+def main(args=None) -> int:
+    return C.run_node(ScannerNode, args)
 
 
 if __name__ == '__main__':

@@ -111,8 +111,8 @@ def _stamp(t_ns: int):
     return ns_to_stamp(t_ns)
 
 
-def main(args=None) -> None:
-    C.run_node(SimClockNode, args)
+def main(args=None) -> int:
+    return C.run_node(SimClockNode, args)
 
 
 if __name__ == '__main__':
