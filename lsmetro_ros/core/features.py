@@ -106,26 +106,10 @@ def fit_hole(points, *, nominal_radius: float | None = None, plane_threshold: fl
     edge_width : ring width (m) beyond the empty circle taken as edge points; default
         twice the median sample spacing.
     """
-    import open3d as o3d
-    from scipy.spatial import ConvexHull, cKDTree
+    from scipy.spatial import ConvexHull
 
-    p = as_points(points, 'points')
-    if p.shape[0] < 50:
-        raise DegenerateError(f'hole fit: too few points ({p.shape[0]})')
-    o3d.utility.random.seed(int(seed))
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p))
-    _, inl = pcd.segment_plane(distance_threshold=plane_threshold, ransac_n=3,
-                               num_iterations=300)
-    pl = p[np.asarray(inl)]
-    m, nrm, prms, var_n = fit_plane(pl)
-    # in-plane basis
-    a = np.eye(3)[np.argmin(np.abs(nrm))]
-    e1 = np.cross(nrm, a)
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(nrm, e1)
-    uv = (pl - m) @ np.stack([e1, e2], axis=1)
-    tree = cKDTree(uv)
-    spacing = float(np.median(tree.query(uv, k=2)[0][:, 1]))
+    m, nrm, prms, var_n, B, uv, tree, spacing = _plane_patch(
+        points, plane_threshold=plane_threshold, seed=seed)
     # largest empty circle inside the patch: grid search then local refinement
     lo, hi = uv.min(axis=0), uv.max(axis=0)
     g = max(spacing, np.min(hi - lo) / 200.0)
@@ -154,11 +138,38 @@ def fit_hole(points, *, nominal_radius: float | None = None, plane_threshold: fl
     if nominal_radius is not None and abs(r2 - nominal_radius) > 0.3 * nominal_radius:
         raise DegenerateError(f'hole fit: radius {r2 * 1e3:.3f} mm far from nominal '
                               f'{nominal_radius * 1e3:.3f} mm')
-    B = np.stack([e1, e2], axis=1)
     centre = m + B @ c2
     cov = B @ cov2 @ B.T + var_n * np.outer(nrm, nrm)
     return HoleFit(centre=centre, normal=nrm, radius=r2, cov_centre=0.5 * (cov + cov.T),
                    n_edge=int(edge.shape[0]), rms=rms, plane_rms=prms)
+
+
+def _plane_patch(points, *, plane_threshold: float, seed: int, min_plane_points: int = 0):
+    """The plane of a scanned patch (RANSAC, then total least squares) and its points in
+    an in-plane basis: ``(centroid, normal, plane rms, var along the normal, B (3, 2),
+    uv (M, 2) m, KD-tree of uv, median sample spacing m)``."""
+    import open3d as o3d
+    from scipy.spatial import cKDTree
+
+    p = as_points(points, 'points')
+    if p.shape[0] < 50:
+        raise DegenerateError(f'hole fit: too few points ({p.shape[0]})')
+    o3d.utility.random.seed(int(seed))
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p))
+    _, inl = pcd.segment_plane(distance_threshold=plane_threshold, ransac_n=3,
+                               num_iterations=300)
+    pl = p[np.asarray(inl)]
+    if pl.shape[0] < min_plane_points:
+        raise DegenerateError(f'hole fit: too few plane points ({pl.shape[0]})')
+    m, nrm, prms, var_n = fit_plane(pl)
+    a = np.eye(3)[np.argmin(np.abs(nrm))]
+    e1 = np.cross(nrm, a)
+    e1 /= np.linalg.norm(e1)
+    B = np.stack([e1, np.cross(nrm, e1)], axis=1)
+    uv = (pl - m) @ B
+    tree = cKDTree(uv)
+    spacing = float(np.median(tree.query(uv, k=2)[0][:, 1]))
+    return m, nrm, prms, var_n, B, uv, tree, spacing
 
 
 def _boundary_mask(uv: np.ndarray, tree, *, k: int = 12, min_gap: float = np.pi / 2):
@@ -182,30 +193,12 @@ def fit_holes(points, *, plane_threshold: float = 1e-4, min_radius: float | None
     Returns an empty list when the patch has no hole; raises ``DegenerateError`` when it is
     not a plane patch (too few points).
     """
-    import open3d as o3d
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import ConvexHull, cKDTree
 
-    p = as_points(points, 'points')
-    if p.shape[0] < 50:
-        raise DegenerateError(f'hole fit: too few points ({p.shape[0]})')
-    o3d.utility.random.seed(int(seed))
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p))
-    _, inl = pcd.segment_plane(distance_threshold=plane_threshold, ransac_n=3,
-                               num_iterations=300)
-    pl = p[np.asarray(inl)]
-    if pl.shape[0] < 50:
-        raise DegenerateError(f'hole fit: too few plane points ({pl.shape[0]})')
-    m, nrm, prms, var_n = fit_plane(pl)
-    a = np.eye(3)[np.argmin(np.abs(nrm))]
-    e1 = np.cross(nrm, a)
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(nrm, e1)
-    B = np.stack([e1, e2], axis=1)
-    uv = (pl - m) @ B
-    tree = cKDTree(uv)
-    spacing = float(np.median(tree.query(uv, k=2)[0][:, 1]))
+    m, nrm, prms, var_n, B, uv, tree, spacing = _plane_patch(
+        points, plane_threshold=plane_threshold, seed=seed, min_plane_points=50)
     r_min = 3.0 * spacing if min_radius is None else float(min_radius)
     edge = _boundary_mask(uv, tree)
     hull = ConvexHull(uv)
