@@ -702,6 +702,19 @@ def _lsmetro(data: MnctData) -> CalibrationResult:
     return out
 
 
+def truth_errors(T_ics_scanner, X_true, crlb) -> dict:
+    """The report's entries against truth: rotation/translation errors, the CRLB ratio
+    (RMS whitened error over the 6 dof), its translation sigma, the Mahalanobis square and
+    the error vector (REP 103 order, m and rad)."""
+    rot, tr = pose_errors(T_ics_scanner, X_true)
+    e = boxminus(T_ics_scanner, X_true)
+    m2 = float(e @ np.linalg.solve(crlb, e))
+    return {'rotation_error_deg': rot, 'translation_error_mm': tr * 1e3,
+            'crlb_ratio': float(np.sqrt(m2 / 6.0)),
+            'crlb_sigma_translation_mm': float(np.sqrt(np.trace(crlb[:3, :3]))) * 1e3,
+            'mahalanobis_sq': m2, 'error_vector': e.tolist()}
+
+
 def pose_errors(T_est, T_true) -> tuple[float, float]:
     """(rotation error deg, translation error m) of ``T_est`` against ``T_true``."""
     d = boxminus(T_est, T_true)
@@ -775,15 +788,7 @@ def calibrate_mnct(data: MnctData, method: str, *, truth: dict | None = None,
     }
     if truth is not None:
         X_true = np.asarray(truth['calibration']['T_ics_scanner'], float)
-        rot, tr = pose_errors(res.T_ics_scanner, X_true)
-        rep['rotation_error_deg'] = rot
-        rep['translation_error_mm'] = tr * 1e3
-        crlb = mnct_crlb(data, truth)
-        e = boxminus(res.T_ics_scanner, X_true)
-        rep['crlb_ratio'] = float(np.sqrt(e @ np.linalg.solve(crlb, e) / 6.0))
-        rep['crlb_sigma_translation_mm'] = float(np.sqrt(np.trace(crlb[:3, :3]))) * 1e3
-        rep['mahalanobis_sq'] = float(e @ np.linalg.solve(crlb, e))
-        rep['error_vector'] = e.tolist()
+        rep.update(truth_errors(res.T_ics_scanner, X_true, mnct_crlb(data, truth)))
         # the measure's floor: the same points and ICS poses with the true calibration
         floor = CalibrationResult(method, X_true, res.cov, per_position=res.per_position)
         rep['true_calibration_error_mm'] = paper_error(floor)['mean'] * 1e3
@@ -1216,15 +1221,7 @@ def calibrate_igps(data: IgpsData, method: str, *, truth: dict | None = None) ->
     }
     if truth is not None:
         X_true = np.asarray(truth['calibration']['T_ics_scanner'], float)
-        rot, tr = pose_errors(res.T_ics_scanner, X_true)
-        rep['rotation_error_deg'] = rot
-        rep['translation_error_mm'] = tr * 1e3
-        crlb = igps_crlb(data, truth)
-        e = boxminus(res.T_ics_scanner, X_true)
-        rep['crlb_ratio'] = float(np.sqrt(e @ np.linalg.solve(crlb, e) / 6.0))
-        rep['crlb_sigma_translation_mm'] = float(np.sqrt(np.trace(crlb[:3, :3]))) * 1e3
-        rep['mahalanobis_sq'] = float(e @ np.linalg.solve(crlb, e))
-        rep['error_vector'] = e.tolist()
+        rep.update(truth_errors(res.T_ics_scanner, X_true, igps_crlb(data, truth)))
         rep['true_calibration_error_mm'] = igps_paper_error(data, X_true)['mean'] * 1e3
     res.report = rep
     return res

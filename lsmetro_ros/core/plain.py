@@ -20,3 +20,12 @@ def to_plain(obj):
     if isinstance(obj, PurePath):
         return str(obj)
     return obj
+
+
+def json_default(obj):
+    """``default=`` of ``json.dumps``: numpy arrays and scalars as lists and numbers."""
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise TypeError(f'not JSON serialisable: {type(obj).__name__}')

@@ -12,6 +12,7 @@ from typing import Any
 import yaml
 
 from lsmetro_ros import __version__
+from lsmetro_ros.core.plain import json_default as _json_default
 from lsmetro_ros.errors import FileFormatError
 
 
@@ -48,16 +49,6 @@ def write_yaml_atomic(path, data: Any) -> Path:
 def write_json_atomic(path, data: Any) -> Path:
     """Dump ``data`` as indented JSON, atomically."""
     return atomic_write_text(path, json.dumps(data, indent=2, default=_json_default) + '\n')
-
-
-def _json_default(o):
-    import numpy as np
-
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    raise TypeError(f'not JSON serialisable: {type(o).__name__}')
 
 
 def load_yaml(path) -> Any:

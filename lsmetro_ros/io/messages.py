@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from lsmetro_ros.core.plain import json_default as _json_default
 from lsmetro_ros.errors import InputError
 from lsmetro_ros.io.pointcloud2 import cloud_array, fields_from_dtype
 
@@ -322,14 +323,6 @@ def infer_msgtype(topic: str, payload: Any) -> str:
         return STRING
     raise InputError(f'payload of {topic}', 'a cloud, pose, odometry, dict, str or bool',
                      type(payload).__name__)
-
-
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    raise TypeError(f'not JSON serialisable: {type(o).__name__}')
 
 
 def _is_cloud_payload(payload: dict) -> bool:
