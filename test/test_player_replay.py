@@ -143,6 +143,22 @@ def test_offline_globalize_writes_global_bag(bagset, tmp_path):
                  str(field), '--out', str(tmp_path / 'o2')]) == 1
 
 
+def _stop(procs):
+    """Stop the node processes; the cleanup of a passed test must not fail it (a node's
+    own shutdown is tested in test_ros_launch and test_node_shutdown)."""
+    for p in procs:
+        if p is not None and p.poll() is None:
+            p.terminate()
+    for p in procs:
+        if p is None:
+            continue
+        try:
+            p.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.communicate()
+
+
 def _run_player(bag, *params, timeout=60):
     cmd = [sys.executable, '-m', 'lsmetro_ros.nodes.player', '--ros-args',
            '-p', f'bag:={bag}', '-p', 'start_delay:=0.5',
@@ -225,10 +241,7 @@ def test_player_timing_rate_offset_loop(bagset):
         assert stamps == sorted(stamps) and max(stamps) > T0 + 2 * NS   # shifted laps
         assert procs[1].poll() is None
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-                p.wait(timeout=10)
+        _stop(procs)
         lis.close()
 
 
@@ -259,10 +272,7 @@ def test_live_replay_through_globalizer_equals_offline(bagset, tmp_path):
             a, b = bytes(live[t]), bytes(offline[t])
             assert a[:len(b)] == b and not any(a[len(b):]) and len(a) - len(b) < 4
     finally:
-        for p in (player, glob):
-            if p is not None and p.poll() is None:
-                p.terminate()
-                p.wait(timeout=10)
+        _stop([player, glob])
         lis.close()
 
 

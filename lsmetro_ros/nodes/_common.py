@@ -269,32 +269,67 @@ class SimInstrumentNode(Node):
             self.diag.publish(stamp_ns=now_ns)
 
 
+#: seconds the DDS teardown of a stopping node may take before the process exits anyway
+TEARDOWN_TIMEOUT_S = 5.0
+
+
 def run_node(node_cls, args=None) -> int:
     """``main`` of a node: init, construct, spin until shutdown, destroy, shutdown.
 
     A node that refuses to start (an :class:`~lsmetro_ros.errors.LsmetroError` from its
     constructor: a bad parameter, a missing or invalid file) prints one ``error: ...`` line
-    and gives exit code 1, as ``ros2 run`` users expect; returns the exit code.
+    and gives exit code 1, as ``ros2 run`` users expect; returns the exit code.  A signal that
+    arrives while the node is still being built stops it cleanly (exit 0, no traceback).
+    A node's own closing work (``close()``: the recorder's bag) runs first and in full; the
+    DDS teardown after it gets :data:`TEARDOWN_TIMEOUT_S`, after which the process exits
+    with a warning rather than hang a launch or a test (rare Fast DDS teardown hangs).
     """
     import sys
 
     from lsmetro_ros.errors import LsmetroError
 
+    name = node_cls.__module__.rsplit('.', 1)[-1]
     rclpy.init(args=args)
     node = None
+    code = 0
     try:
         node = node_cls()
         spin_until_shutdown(node)
     except LsmetroError as e:
         if node is not None:
             raise
-        name = node_cls.__module__.rsplit('.', 1)[-1]
         print(f'error: {name}: {e}', file=sys.stderr)
-        return 1
+        code = 1
     except KeyboardInterrupt:   # Ctrl-C while the node was still being built
         pass
+    except Exception:
+        # SIGINT/SIGTERM shut the context down under a constructor still creating entities
+        if node is not None or rclpy.ok():
+            raise
     finally:
+        _teardown(node, name, code)
+    return code
+
+
+def _teardown(node, name: str, code: int) -> None:
+    import os
+    import sys
+    import threading
+
+    if node is not None and callable(getattr(node, 'close', None)):
+        node.close()
+
+    def hard_exit():
+        print(f'warning: {name}: DDS teardown took over {TEARDOWN_TIMEOUT_S:g} s; exiting',
+              file=sys.stderr, flush=True)
+        os._exit(code)
+
+    watchdog = threading.Timer(TEARDOWN_TIMEOUT_S, hard_exit)
+    watchdog.daemon = True
+    watchdog.start()
+    try:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    finally:
+        watchdog.cancel()
