@@ -5,11 +5,13 @@ import pytest
 
 # Before anything imports rclpy: keep discovery on loopback and give each xdist worker its
 # own domain (a user-set ROS_DOMAIN_ID is the base), so parallel runs do not see each other.
+# The workers of base b get 3b+1, 3b+2, ... (mod 101): runs with neighbouring bases (one
+# per developer or CI job) keep disjoint worker domains, away from the bases themselves.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 _base = int(os.environ.get('ROS_DOMAIN_ID', '61'))
 _worker = os.environ.get('PYTEST_XDIST_WORKER', 'gw0')
 _index = int(''.join(c for c in _worker if c.isdigit()) or 0)
-os.environ['ROS_DOMAIN_ID'] = str((_base + 1 + _index) % 101)
+os.environ['ROS_DOMAIN_ID'] = str((3 * _base + 1 + _index) % 101)
 
 
 def pytest_addoption(parser):
