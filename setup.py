@@ -60,7 +60,7 @@ setup(
     ],
     extras_require={
         'ros': ROS_WHEELS,
-        'dev': ['pytest>=8', 'pytest-xdist>=3.5', 'ruff>=0.5'],
+        'dev': ['pytest>=8', 'pytest-xdist>=3.5', 'ruff>=0.5', 'colcon-common-extensions>=0.3'],
     },
     zip_safe=True,
     maintainer='lsmetro_ros developers',
