@@ -57,6 +57,7 @@ setup(
         'mcap-ros2-support>=0.5',
         'matplotlib>=3.7',
         'psutil>=5.9',
+        'numba>=0.60',
     ],
     extras_require={
         'ros': ROS_WHEELS,

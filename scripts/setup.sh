@@ -50,3 +50,7 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   "$VENV/bin/python" -m pip install -q -e '.[ros,dev]'
   echo "$want" > "$stamp"
 fi
+# the globalizer's compiled point loop: compile once here (numba caches it in
+# lsmetro_ros/core/__pycache__), so no node or test process pays the compilation
+"$VENV/bin/python" -c 'from lsmetro_ros.core import _affine_jit as j; j.warm_up()' || \
+  echo "setup: numba kernel not compiled; the globalizer uses its numpy path"

@@ -95,6 +95,67 @@ def test_nonfinite_input_is_reported():
     assert not tr.transform(memoryview(raw)[h.data_offset:], out, h.n_points, _T())
 
 
+@pytest.fixture(params=['numpy', 'jit'])
+def path(request):
+    """The point loop under test: numpy blocks, or the compiled kernel (core/_affine_jit)."""
+    from lsmetro_ros.core import _affine_jit
+
+    if request.param == 'jit' and not _affine_jit.warm_up():
+        pytest.skip(f'no compiled kernel: {_affine_jit.status()}')
+    return request.param
+
+
+def _transform(tr, path, *args, **kw):
+    tr.use_jit = tr.use_jit and path == 'jit'
+    return tr.transform(*args, **kw)
+
+
+@pytest.mark.parametrize('layout', ['f4+fields', 'f4 only', 'f8+fields', 'f4 gaps'])
+@pytest.mark.parametrize('precision', ['f8', 'f4'])
+def test_compiled_loop_equals_numpy_loop(layout, precision, path):
+    """Both point loops give the same bytes (to an ulp) for every layout and precision, and
+    both report a non-finite coordinate."""
+    from lsmetro_ros.core import _affine_jit
+
+    n = 30_011
+    if layout == 'f8+fields':
+        rng = np.random.default_rng(3)
+        a = np.zeros(n, dtype=[('x', '<f8'), ('y', '<f8'), ('z', '<f8'), ('t', '<u4')])
+        for c in 'xyz':
+            a[c] = rng.uniform(-0.3, 0.3, n)
+        a['t'] = rng.integers(0, 2**31, n)
+    elif layout == 'f4 gaps':   # two pass-through fields that are not adjacent in the output
+        b = _cloud(n)
+        a = np.zeros(n, dtype={'names': ['x', 'y', 'z', 'intensity', 'ring'],
+                               'formats': ['<f4'] * 4 + ['<u2'],
+                               'offsets': [0, 4, 8, 16, 24], 'itemsize': 28})
+        for c in ('x', 'y', 'z', 'intensity', 'ring'):
+            a[c] = b[c]
+    else:
+        a = _cloud(n, extra=layout == 'f4+fields')
+    raw = _cdr(a)
+    h = G.parse_pointcloud2_cdr(raw)
+    outs = {}
+    for which in ('numpy', path):
+        tr = G.CloudTransformer(h.fields, h.point_step, precision=precision, block=4096)
+        out = np.zeros(h.n_points * tr.out_step, dtype=np.uint8)
+        assert _transform(tr, which, memoryview(raw)[h.data_offset:], out, h.n_points, _T(5))
+        outs[which] = out.view(tr.output_dtype())
+    g, ref = outs[path], outs['numpy']
+    for c in 'xyz':
+        np.testing.assert_array_max_ulp(g[c], ref[c], maxulp=1)
+    for name in a.dtype.names:
+        if name not in 'xyz':
+            np.testing.assert_array_equal(g[name], a[name])
+    if path == 'jit':
+        assert _affine_jit.status().startswith('numba')
+    a['z'][n - 1] = np.inf
+    raw = _cdr(a)
+    tr = G.CloudTransformer(h.fields, h.point_step, precision=precision)
+    out = np.zeros(h.n_points * tr.out_step, dtype=np.uint8)
+    assert not _transform(tr, path, memoryview(raw)[h.data_offset:], out, h.n_points, _T(5))
+
+
 def test_point_covariance_fields_match_se3_and_monte_carlo():
     rng = np.random.default_rng(3)
     a = _cloud(2000, extra=False)

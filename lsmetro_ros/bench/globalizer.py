@@ -100,8 +100,10 @@ def _interleaved_medians(fns: dict, repeat: int) -> dict:
 
 def core_timings(n: int, *, repeat: int = 9, uncertainty: str = 'none') -> dict:
     """The three in-process timings (points per second) on one cloud of ``n`` points."""
+    from lsmetro_ros.core import _affine_jit
     from lsmetro_ros.core import globalize as G
 
+    _affine_jit.warm_up()
     pts = make_cloud(n)
     raw = bytes(cloud_cdr(pts, stamp_ns=123 * NS))
     T = _T_world_scanner()
@@ -150,7 +152,18 @@ def core_timings(n: int, *, repeat: int = 9, uncertainty: str = 'none') -> dict:
     return {'core_points_per_s': n / t_core, 'numpy_baseline_points_per_s': n / t_base,
             'memcpy_points_per_s': n / t_copy, 'core_vs_numpy': t_base / t_core,
             'core_vs_memcpy': t_copy / t_core, 'core_ms': t_core * 1e3,
-            'core_max_abs_diff_m': err, 'output_bytes_per_point': h.point_step}
+            'core_max_abs_diff_m': err, 'output_bytes_per_point': h.point_step,
+            **_kernel_info(uncertainty)}
+
+
+def _kernel_info(uncertainty: str) -> dict:
+    """Which point loop the core ran (core/_affine_jit.py: numba on all cores, or numpy)."""
+    from lsmetro_ros.core import _affine_jit
+
+    if uncertainty == 'none' and _affine_jit.ready():
+        return {'core_kernel': _affine_jit.status(), 'core_threads': _affine_jit.threads()}
+    return {'core_kernel': 'numpy' if uncertainty == 'none' else
+            f'numpy (uncertainty {uncertainty})', 'core_threads': 1}
 
 
 def _core_in_subprocess(n: int, repeat: int, uncertainty: str) -> dict:

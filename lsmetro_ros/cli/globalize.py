@@ -89,6 +89,9 @@ def globalize_bag(bag, out, *, calib, field, cloud_topic='/scanner/points', pose
                 stamp_ns=gc.stamp_ns, frame_id=cfg.world_frame, T=gc.T_world_scanner,
                 covariance=gc.cov_world_scanner))
 
+        from lsmetro_ros.core import _affine_jit
+
+        _affine_jit.warm_up()       # the compiled point loop (loaded from its cache)
         core = G.Globalizer(ext, cfg, emit=emit, on_drop=lambda r, d: drops.append((r, d)))
         wanted = [cloud_topic, pose_topic] + (['/scanner/info'] if '/scanner/info' in topics
                                               else [])

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lsmetro_ros.core import _affine_jit
 from lsmetro_ros.core.se3 import (
     boxminus,
     compose_covariance,
@@ -388,6 +389,10 @@ class CloudTransformer:
             w = _widest(i_off, o_off, nb, self.in_step, self.out_step)
             self.copies.append((i_off // w, o_off // w, nb // w, np.dtype(f'<u{w}')))
         self._scratch = None
+        #: the compiled one-pass loop (core/_affine_jit.py) for float32/float64 x y z
+        #: without uncertainty fields; the numpy block loop otherwise
+        self.use_jit = all(np.dtype('<' + d) in _affine_jit.JIT_INPUT_TYPES
+                           for _, d in self.in_xyz)
 
     # The steps below run once per block of ``block`` points, on strided views: the input
     # block is read once (stays in cache for the pass-through copies), the output written
@@ -456,6 +461,12 @@ class CloudTransformer:
             dst = np.ndarray((n, cnt), dtype=dt, buffer=out, offset=o_off * w,
                              strides=(self.out_step, w))
             copies.append((src, dst))
+        if n_unc == 0 and self.use_jit and _affine_jit.ready():
+            first = copies[0] if copies else (None, None)
+            finite = _affine_jit.affine_into(*in_xyz, M, out_xyz, *first)
+            for src, dst in copies[1:]:
+                np.copyto(dst, src)
+            return finite
         finite = True
         matmul, copyto, isfinite = np.matmul, np.copyto, np.isfinite
         for s0 in range(0, n, b):

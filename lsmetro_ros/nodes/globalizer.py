@@ -55,6 +55,7 @@ DEFAULTS = {
     'diagnostics_period_s': 1.0,
     'reload_check_period_s': 1.0,
     'depth': 10,
+    'compute_threads': 1,
 }
 _PRECISION = {'float64': 'f8', 'float32': 'f4'}
 
@@ -181,6 +182,12 @@ class GlobalizerNode(Node):
         if p['reload_check_period_s'] > 0:
             self.create_timer(float(p['reload_check_period_s']), self._check_files)
         self.diag.set(C.Diagnostics.OK, 'running')
+        from lsmetro_ros.core import _affine_jit
+
+        if p['compute_threads'] < 0:
+            raise LsmetroError(f"compute_threads: expected >= 0, got {p['compute_threads']}")
+        _affine_jit.set_threads(p['compute_threads'])
+        self._jit_thread = _affine_jit.warm_up_in_background()
         self.get_logger().info(
             f"globalizer: {p['cloud_topic']} + {p['pose_topic']} -> {p['output_topic']} "
             f"({p['output_precision']}, uncertainty {p['uncertainty']}); calibration "
