@@ -36,3 +36,16 @@ def pytest_collection_modifyitems(config, items):
 def full_size() -> bool:
     """True under `make test-full`: tests then use the paper-size runs."""
     return os.environ.get('LSMETRO_FULL') == '1'
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """Free the shared memory of DDS processes the suite killed (their Fast DDS segments
+    stay in /dev/shm otherwise; only segments with a dead owner are removed)."""
+    if hasattr(session.config, 'workerinput'):
+        return          # an xdist worker: the controller cleans once at the end
+    from lsmetro_ros.io.dds_shm import clean
+
+    gone = clean()
+    if gone:
+        mib = sum(s.size for s in gone) / 2**20
+        print(f'\nconftest: removed {len(gone)} dead Fast DDS segment(s), {mib:.0f} MiB')
