@@ -188,6 +188,20 @@ PAPER = {  # RLSHS Fig. 11 (mm, mean calibration error) and iGPS Table 2 (mm, me
 }
 
 
+def _igps_heldout(seed, Ts, reports, grid_spacing, max_points) -> None:
+    """iGPS §5.1: the paper measure on the seed's verification run (the board elsewhere), not
+    on the probed sphere the calibration was fitted to (kept as ``..._in_sample_mm``)."""
+    from lsmetro_ros.verify.igps import heldout_calibration_errors
+
+    ho = heldout_calibration_errors(seed, Ts, grid_spacing_m=grid_spacing,
+                                    max_points=max_points)
+    for m, rep in reports.items():
+        rep['calibration_error_in_sample_mm'] = rep['calibration_error_mm']
+        rep['calibration_error_mm'] = ho[m]
+        rep['true_calibration_error_in_sample_mm'] = rep.get('true_calibration_error_mm')
+        rep['true_calibration_error_mm'] = ho['true']['mean']
+
+
 def study(scenario: str, seeds, *, methods=None, grid_spacing=None, max_points=None,
           progress=None) -> dict:
     """Run ``methods`` on simulated cells of ``scenario`` for each seed; the summary dict."""
@@ -212,6 +226,7 @@ def study(scenario: str, seeds, *, methods=None, grid_spacing=None, max_points=N
         t1 = time.perf_counter()
         data = run_data(events, cell.certificates())
         t_fit.append(time.perf_counter() - t1)
+        Ts = {}
         for m in methods:
             t2 = time.perf_counter()
             try:
@@ -221,6 +236,10 @@ def study(scenario: str, seeds, *, methods=None, grid_spacing=None, max_points=N
                 continue
             t_cal[m].append(time.perf_counter() - t2)
             runs[m].append(r.report)
+            Ts[m] = r.T_ics_scanner
+        if scenario == 'igps-cal' and Ts:
+            _igps_heldout(int(seed), Ts, {m: runs[m][-1] for m in Ts}, grid_spacing,
+                          max_points)
         say(f'seed {seed}: ' + ', '.join(
             f"{m} {runs[m][-1]['calibration_error_mm']['mean']:.4f}/"
             f"{runs[m][-1].get('translation_error_mm', float('nan')):.4f} mm"

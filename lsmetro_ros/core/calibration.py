@@ -27,7 +27,14 @@ Adjustment unknowns are named poses (4x4, perturbed with ``se3.boxplus``: parent
 rotation vector and additive translation, REP 103 order) and named points (3,).
 Observations: ``point_obs(y, cov, chain, point)`` -- a point ``y`` (3,) with covariance
 modelled as ``T_1^{s_1} ... T_n^{s_n} p`` (``chain = [(pose, +1 | -1), ...]``, ``p`` a point
-unknown or a fixed (3,) array); ``pose_prior``; ``point_prior``.
+unknown or a fixed (3,) array); ``group_obs`` -- several such points with one joint
+covariance; ``pose_prior``; ``point_prior``.
+
+Scanner sphere centres carry the scanner's systematic error of each exposure (a strain of
+its frame, ``sim/scanner.py``): the centres of one position are correlated.  The error model
+comes with the certificates (``rig.scanner``: the data sheet's figures, not truth);
+:func:`scanner_covariance` gives the joint covariance of a position's fused centres
+(``lsmetro`` uses it whole, the papers' methods its 3x3 blocks, as they weight per point).
 """
 from __future__ import annotations
 
@@ -56,7 +63,7 @@ from lsmetro_ros.core.se3 import (
     skew,
     transform_points,
 )
-from lsmetro_ros.core.sphere_fit import fit_spheres
+from lsmetro_ros.core.sphere_fit import exposure_covariance, fit_spheres
 from lsmetro_ros.errors import ConvergenceError, DegenerateError, InputError
 
 __all__ = ['METHODS', 'Adjustment', 'AdjustmentResult', 'CalibrationResult', 'MnctPosition',
@@ -124,6 +131,28 @@ class Adjustment:
         self.obs.append(('pt', np.asarray(y, dtype=np.float64).reshape(3),
                          np.asarray(cov, dtype=np.float64).reshape(3, 3), list(chain),
                          point if isinstance(point, str) else np.asarray(point, float), tag))
+
+    def group_obs(self, ys, cov, chains, points, *, tag=None) -> None:
+        """Several point observations with one joint covariance (correlated errors, e.g.
+        the sphere centres of one scanner position: the exposures' systematic error moves
+        them together).  ys (m, 3); cov (3m, 3m) in the order of ys; chains, points: one
+        per row as in :meth:`point_obs`."""
+        ys = np.asarray(ys, dtype=np.float64).reshape(-1, 3)
+        m = ys.shape[0]
+        C = np.asarray(cov, dtype=np.float64)
+        if C.shape != (3 * m, 3 * m):
+            raise InputError('cov', f'({3 * m}, {3 * m}) for {m} points', C.shape)
+        if len(chains) != m or len(points) != m:
+            raise InputError('chains', f'{m} chains and points', (len(chains), len(points)))
+        for chain, point in zip(chains, points, strict=True):
+            for name, s in chain:
+                if name not in self.poses or s not in (1, -1):
+                    raise InputError('chain', 'known pose names with sign +1 or -1', (name, s))
+            if isinstance(point, str) and point not in self.points:
+                raise InputError('point', 'a known point name or a fixed (3,) array', point)
+        self.obs.append(('grp', ys, C, [list(c) for c in chains],
+                         [p if isinstance(p, str) else np.asarray(p, float) for p in points],
+                         tag))
 
     def pose_prior(self, name, T, cov, *, tag=None) -> None:
         if name not in self.poses:
@@ -195,6 +224,11 @@ class Adjustment:
                 f, Jf = self._point_jac(poses, points, a, b, idx, npar)
                 r = y - f
                 J = -Jf
+            elif kind == 'grp':
+                fJ = [self._point_jac(poses, points, ch, pt, idx, npar)
+                      for ch, pt in zip(a, b, strict=True)]
+                r = (y - np.array([f for f, _ in fJ])).reshape(-1)
+                J = -np.vstack([Jf for _, Jf in fJ])
             elif kind == 'prior':
                 r = y - points[a]
                 J = np.zeros((3, npar))
@@ -228,7 +262,8 @@ class Adjustment:
         """Gauss-Newton with step halving; raises DegenerateError when the normal matrix is
         singular (condition of its correlation form above ``max_condition``)."""
         idx, npar = self._index()
-        nobs = sum(3 if o[0] in ('pt', 'prior') else 6 for o in self.obs)
+        nobs = sum(3 if o[0] in ('pt', 'prior') else o[1].size if o[0] == 'grp' else 6
+                   for o in self.obs)
         if nobs < npar:
             raise DegenerateError(f'adjustment: {nobs} observations for {npar} unknowns')
         H, g, chi2, _ = self.linearise()
@@ -283,6 +318,8 @@ class MnctPosition:
     n_scans : scans used; scan_times : their stamps (ns).
     candidates : id orders of the first scan's centres that fit the target rigidly (a
         symmetric target has several; :func:`resolve_symmetry` picks one).
+    scanner_scans : {target_id: tuple of the scan indices that saw it} (for the systematic
+        part of the centres' covariance, :func:`scanner_covariance`).
     """
 
     station: str
@@ -292,6 +329,7 @@ class MnctPosition:
     n_scans: int = 0
     scan_times: list = field(default_factory=list)
     candidates: list = field(default_factory=list)
+    scanner_scans: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -304,6 +342,7 @@ class MnctData:
     ics_nominal: dict           # {nest_id: xyz in the ICS frame}
     ics_sigma: float
     ball_radius: float
+    scanner_model: dict | None = None   # rig.scanner of the certificates (data sheet)
 
 
 def _fuse(items):
@@ -470,29 +509,87 @@ def mnct_data_from_events(events, certificates: dict, *, min_inliers: int = 200,
         cand = match_to_nominal(ref, nominal)
         ids = cand[0][0]
         groups: dict = {}
-        for fits in per_scan:
+        seen: dict = {}
+        for s_idx, fits in enumerate(per_scan):
             for f in fits:
                 d = np.linalg.norm(ref - f.centre, axis=1)
                 j = int(np.argmin(d))
                 if d[j] < 0.5e-3:
                     groups.setdefault(int(ids[j]), []).append((f.centre, f.cov_centre))
+                    seen.setdefault(int(ids[j]), []).append(s_idx)
         scanner = {tid: _fuse(v) for tid, v in groups.items()}
         positions.append(MnctPosition(
             st, {tid: _fuse(v) for tid, v in mnct_obs[st].items()}, ics, scanner, len(per_scan),
-            scan_times=[t for t, _ in scans[n]], candidates=[c[0] for c in cand]))
+            scan_times=[t for t, _ in scans[n]], candidates=[c[0] for c in cand],
+            scanner_scans={tid: tuple(v) for tid, v in seen.items()}))
     if not positions:
         raise DegenerateError('calibration run: no position with scans, >= 3 ICS nests and '
                               'tracker MNCT measurements (too few poses)')
-    data = MnctData(positions, nominal, ms, ics_nom, isg, radius)
+    data = MnctData(positions, nominal, ms, ics_nom, isg, radius,
+                    scanner_model=scanner_model_from_certificates(certificates))
     resolve_symmetry(data)
     return data
 
 
+def scanner_model_from_certificates(certificates: dict) -> dict | None:
+    """The scanner's published error model (``rig.scanner``: per-exposure strain and
+    rigid sigmas), or None when the certificates do not give one (then the centres'
+    covariance is the fits' own, white noise only)."""
+    sc = (certificates.get('rig') or {}).get('scanner')
+    if not sc:
+        return None
+    out = {}
+    for k in ('per_scan_strain', 'per_scan_translation_m', 'per_scan_rotation_rad'):
+        v = float(sc.get(k, 0.0))
+        if not (np.isfinite(v) and v >= 0):
+            raise InputError(f'certificates: rig.scanner.{k}', 'a non-negative number', v)
+        out[k] = v
+    out['model'] = str(sc.get('model', ''))
+    return out
+
+
+def scanner_covariance(pos, model: dict | None, ids) -> np.ndarray:
+    """(3m, 3m) covariance of a position's fused sphere centres ``ids`` (scanner frame):
+    the fits' own (white, 3x3 blocks) plus the exposures' systematic error of the scanner
+    ``model``, each exposure's draw independent: the fused centres i, j (means over the
+    scans that saw them) share ``n_ij / (n_i n_j)`` of one exposure's covariance."""
+    ids = list(ids)
+    m = len(ids)
+    C = np.zeros((3 * m, 3 * m))
+    for a, i in enumerate(ids):
+        C[3 * a:3 * a + 3, 3 * a:3 * a + 3] = pos.scanner[i][1]
+    if model is None:
+        return C
+    c = np.array([pos.scanner[i][0] for i in ids])
+    E = exposure_covariance(c, strain_sigma=model.get('per_scan_strain', 0.0),
+                            translation_sigma=model.get('per_scan_translation_m', 0.0),
+                            rotation_sigma=model.get('per_scan_rotation_rad', 0.0))
+    sets = [set(pos.scanner_scans.get(i, range(max(pos.n_scans, 1)))) for i in ids]
+    for a in range(m):
+        for b in range(m):
+            nab = len(sets[a] & sets[b])
+            if nab:
+                C[3 * a:3 * a + 3, 3 * b:3 * b + 3] += \
+                    E[3 * a:3 * a + 3, 3 * b:3 * b + 3] * nab / (len(sets[a]) * len(sets[b]))
+    return 0.5 * (C + C.T)
+
+
+def _scanner_marginal(pos, model, ids) -> np.ndarray:
+    """(m, 3, 3) per-centre covariances (the diagonal blocks of
+    :func:`scanner_covariance`): what a method that weights point by point can use."""
+    C = scanner_covariance(pos, model, ids)
+    return np.array([C[3 * a:3 * a + 3, 3 * a:3 * a + 3] for a in range(len(ids))])
+
+
 def _with_ids(pos, ids):
     """Re-key a position's scanner centres with another candidate id order."""
+    return _rekey(pos, ids, pos.scanner)
+
+
+def _rekey(pos, ids, d):
     old = pos.candidates[0]
     remap = {int(a): int(b) for a, b in zip(old, ids, strict=True)}
-    return {remap[k]: v for k, v in pos.scanner.items()}
+    return {remap[k]: v for k, v in d.items()}
 
 
 def resolve_symmetry(data: MnctData) -> None:
@@ -515,7 +612,9 @@ def resolve_symmetry(data: MnctData) -> None:
         if len(cands[0]) > 1:
             raise DegenerateError('sphere identification ambiguous: the target is symmetric '
                                   'and one position cannot resolve it (too few poses)')
-        data.positions[0].scanner = cands[0][0][1]
+        pos = data.positions[0]
+        pos.scanner_scans = _rekey(pos, cands[0][0][0], pos.scanner_scans)
+        pos.scanner = cands[0][0][1]
         return
     best, best_cost = None, np.inf
     for combo in product(*[range(len(c)) for c in cands]):
@@ -528,7 +627,9 @@ def resolve_symmetry(data: MnctData) -> None:
         if cost < best_cost:
             best, best_cost = combo, cost
     for k, i in enumerate(best):
-        data.positions[k].scanner = cands[k][i][1]
+        pos = data.positions[k]
+        pos.scanner_scans = _rekey(pos, cands[k][i][0], pos.scanner_scans)
+        pos.scanner = cands[k][i][1]
 
 
 # ------------------------------------------------------------------ per-position steps
@@ -587,7 +688,7 @@ def _conventional(data: MnctData) -> CalibrationResult:
         ps = np.array([pos.scanner[i][0] for i in ids])
         pt = np.array([pos.tracker_mnct[i][0] for i in ids])
         Ct = np.array([pos.tracker_mnct[i][1] for i in ids])
-        Cs = np.array([pos.scanner[i][1] for i in ids])
+        Cs = _scanner_marginal(pos, data.scanner_model, ids)
         T_t_s = T_t_i @ X
         c_ts = registration_covariance(T_t_s, ps, cov_b=Cs, cov_a=Ct)
         nid, q_t, C_q, q_n = _pairs(pos.tracker_ics, data.ics_nominal)
@@ -619,7 +720,7 @@ def _rlshs(data: MnctData, *, with_scale: bool = True) -> CalibrationResult:
         nom = np.array([data.mnct_nominal[i] for i in ids])
         virt = _default_virtuals(nom)
         ps = np.array([pos.scanner[i][0] for i in ids])
-        Cs = np.array([pos.scanner[i][1] for i in ids])
+        Cs = _scanner_marginal(pos, data.scanner_model, ids)
         pt = np.array([pos.tracker_mnct[i][0] for i in ids])
         Ct = np.array([pos.tracker_mnct[i][1] for i in ids])
         cn = np.eye(3) * data.mnct_sigma ** 2
@@ -680,9 +781,11 @@ def _lsmetro_adjustment(data: MnctData, X0, *, init=None):
         for j, (y, C) in pos.tracker_ics.items():
             if j in data.ics_nominal:
                 adj.point_obs(y, C, [(f'ics{k}', 1)], f'q{j}', tag=('ics', k, j))
-        for i, (y, C) in pos.scanner.items():
-            adj.point_obs(y, C, [('X', -1), (f'ics{k}', -1), (f'mnct:{st}', 1)], f'm{i}',
-                          tag=('scanner', k, i))
+        sid = sorted(i for i in pos.scanner if i in data.mnct_nominal)
+        chain = [('X', -1), (f'ics{k}', -1), (f'mnct:{st}', 1)]
+        adj.group_obs([pos.scanner[i][0] for i in sid],
+                      scanner_covariance(pos, data.scanner_model, sid), [chain] * len(sid),
+                      [f'm{i}' for i in sid], tag=('scanner', k, tuple(sid)))
     return adj
 
 
@@ -848,8 +951,9 @@ class IgpsData:
     sphere_radius: float
     receivers_nominal: dict     # {receiver_id: xyz in the ICS}
     probe_id: int | None        # the sphere the tracker probed with its SMR (eq. 4)
-    probe_igps: tuple | None    # (xyz, cov) of its centre in the igps frame (via monuments)
-    T_igps_tracker: tuple | None
+    probe_igps: tuple | None    # (xyz, cov) of its centre in the igps frame (via monuments;
+    #                             cov includes the iGPS static error the alignment misfit shows)
+    T_igps_tracker: tuple | None  # (T, cov scaled by the variance factor, static var/axis m^2)
     frame_points: int = 4       # sensor frame by the 3- or 4-point method (§2.2)
 
 
@@ -918,7 +1022,14 @@ def igps_data_from_events(events, certificates: dict, *, smr_radius: float = 0.0
         reg = weighted_rigid(np.array([x for x, _ in a]), np.array([x for x, _ in b]),
                              cov_b=np.array([c for _, c in a]),
                              cov_a=np.array([c for _, c in b]))
-        T_igps_trk = (reg.T_a_b, reg.cov)
+        # the fused monument covariances hold the iGPS's white (per-epoch) scatter only; its
+        # static error is mostly constant in time (iGPS paper Table 1: 47 um between the two
+        # instruments at static points), which the alignment misfit shows: scale by the
+        # a-posteriori variance factor when it exceeds 1, and give every point mapped into
+        # the igps frame the static error per axis that the misfit implies
+        vf_ = max(1.0, float(reg.variance_factor))
+        s2_static = float(np.sum(reg.residuals_a ** 2) / max(reg.dof, 1))
+        T_igps_trk = (reg.T_a_b, reg.cov * vf_, s2_static)
     probe_id, probe_igps = None, None
     if probe and T_igps_trk is not None:
         probe_id = max(probe, key=lambda i: len(probe[i]))
@@ -927,7 +1038,7 @@ def igps_data_from_events(events, certificates: dict, *, smr_radius: float = 0.0
         f = fit_probed_sphere(pts, sphere_radius=radius, probe_radius=smr_radius, sigma=sig)
         c = transform_points(T_igps_trk[0], f.centre[None])[0]
         C = point_covariance_from_pose(T_igps_trk[0], T_igps_trk[1], f.centre[None],
-                                       f.cov_centre)[0]
+                                       f.cov_centre)[0] + np.eye(3) * T_igps_trk[2]
         probe_id, probe_igps = int(probe_id), (c, C)
     dwells = []
     total = sum(len(v) for v in scans.values())

@@ -14,8 +14,21 @@ intersection refined by Gauss-Newton on the weighted azimuth/elevation residuals
 covariance is ``(J^T W J)^-1``.  All receivers are measured at once at ``output_rate_hz``
 (every epoch is one vectorised solve: no per-receiver Python loop).
 
-The default noise is tuned so that receiver 3D errors in the iGPS paper's ~10 x 10 x 5 m
-volume match its Table 1 (16-69 um, mean ~47 um): see test/test_sim_igps.py.
+Two error parts (both 1 sigma, read with the file's ``coverage_k``):
+
+* ``noise.fan_angle_arcsec`` - the timing noise of each hit, new at every epoch (white: a
+  dwell of N epochs averages it down by sqrt(N));
+* ``noise.systematic_fan_angle_arcsec`` - a constant error of each fan's angle (its plane
+  tilt and strobe-zero calibration), drawn once per transmitter and fan for a run (one iGPS
+  installation) and the same at every epoch: it gives each place in the volume an error
+  that no averaging removes and that varies smoothly across the volume.  A real iGPS's
+  static error is of this kind: the iGPS paper's Table 1 is the error of *static*
+  measurements (targets "measured with the iGPS and laser tracker simultaneously" at 10
+  positions, §5.1), and its Table 2 STD (6.5 / 9.3 um over the board positions) bounds
+  what is random per static measurement, so the Table 1 level (mean 47 um) must come from
+  the constant part.  The constant part is tuned so that a static measurement at check
+  points, after the best-fit alignment on the 4 monuments, matches Table 1
+  (test/test_sim_igps.py; ``lsmetro reproduce igps``, Table 1 row).
 """
 from __future__ import annotations
 
@@ -46,6 +59,8 @@ class Igps:
         self.min_range = rd.number(tx, 'transmitter.min_range_m', default=1.0, min=0.0)
         self.sigma_fan = rd.number(nz, 'noise.fan_angle_arcsec', positive=True, max=100.0) * \
             ARCSEC / spec.coverage_k
+        self.sigma_sys = rd.number(nz, 'noise.systematic_fan_angle_arcsec', default=0.0,
+                                   min=0.0, max=100.0) * ARCSEC / spec.coverage_k
         self.rate_hz = rd.number(spec.params, 'output_rate_hz', default=10.0, positive=True,
                                  max=100.0)
         self.transmitters = layout.get('transmitters', []) if layout else []
@@ -61,11 +76,19 @@ class Igps:
         return np.arctan2(p[..., 1], p[..., 0]), np.arctan2(p[..., 2], rho), \
             np.linalg.norm(p, axis=-1)
 
+    def draw_fan_bias(self, rng: np.random.Generator) -> np.ndarray:
+        """The constant fan-angle errors of one installation: (M, 2) rad (fan 1, fan 2)."""
+        return self.sigma_sys * rng.standard_normal((self.T_igps_tx.shape[0], 2))
+
     def measure(self, points_igps, rng: np.random.Generator, *, occluders=(),
-                origin_world=None, T_world_igps=None):
+                origin_world=None, T_world_igps=None, fan_bias=None):
         """Measure N receivers at their true positions ``points_igps`` (N, 3) m.
 
+        ``fan_bias`` (M, 2) rad: the installation's constant fan-angle errors
+        (:meth:`draw_fan_bias`); None = none (white timing noise only).
         Returns ``xyz`` (N, 3), ``cov`` (N, 3, 3) and ``ok`` (N,) bool (>= 2 transmitters).
+        The covariance is that of the white part (one epoch's scatter); the constant part is
+        the same at every epoch and is not in it.
         """
         P = np.asarray(points_igps, dtype=np.float64).reshape(-1, 3)
         n, m = P.shape[0], self.T_igps_tx.shape[0]
@@ -85,6 +108,10 @@ class Igps:
         half = np.arcsin(np.clip(arg, -0.999, 0.999))
         th1 = az + half + self.sigma_fan * rng.standard_normal((n, m))
         th2 = az - half + self.sigma_fan * rng.standard_normal((n, m))
+        if fan_bias is not None:
+            fb = np.asarray(fan_bias, dtype=np.float64).reshape(m, 2)
+            th1 = th1 + fb[None, :, 0]
+            th2 = th2 + fb[None, :, 1]
         az_m = 0.5 * (th1 + th2)
         d = 0.5 * (th1 - th2)
         el_m = np.arctan(np.sin(d) / tp)
@@ -140,6 +167,13 @@ class Igps:
         Jel = np.einsum('nmk,mkj->nmj', del_, R)
         return (Jaz, Jel), (np.arctan2(py, px), np.arctan2(pz, rho))
 
+    def fan_bias(self, cell) -> np.ndarray:
+        """The constant fan errors of the cell's iGPS installation: drawn from the cell's seed
+        on a stream of their own, so that every scenario run with the same seed (e.g. the
+        calibration run and the verification runs of one site) sees the same installation."""
+        seed = int(getattr(cell, 'seed', 0) or 0)
+        return self.draw_fan_bias(np.random.default_rng([seed, 0x16b5]))
+
     # ---- events
     def events(self, cell, rng: np.random.Generator) -> list[tuple[int, str, dict]]:
         """/igps/receivers and /igps/sensor_pose at ``output_rate_hz`` over the run."""
@@ -167,7 +201,7 @@ class Igps:
                 pts.append(transform_points(T_igps_world @ cell.T_world_ics(t), q_ics))
             blocks.append(np.vstack(pts))
         X, C, OK = self.measure(np.vstack(blocks), rng, occluders=cell.occluders,
-                                T_world_igps=T_world_igps)
+                                T_world_igps=T_world_igps, fan_bias=self.fan_bias(cell))
         OKr = OK.reshape(len(times), per)
         full = np.flatnonzero(OKr[:, n_mon:].all(1)) if n_rig else np.zeros(0, int)
         batch = {}

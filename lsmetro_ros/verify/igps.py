@@ -8,15 +8,18 @@ Experiment I on ``igps-cal`` (per seed):
   lsmetro: covariance-weighted rigid registration (errors in both, core/registration.py).
   The alignment error of a measurement is ``|T_tracker_igps p_igps - p_tracker|`` for a
   single-epoch iGPS measurement (10 epochs per monument), as Table 1's 3D column.
-* **Table 2 (calibration error, eq. 13)**: the sphere centre probed by the tracker's SMR
-  (eq. 4) against the centre fitted in each scan, mapped by ``T_tracker_igps @ T_igps_ics(t)
-  @ T_ics_scanner``; max / mean / std over the scans.  Needs the M-A / M-B calibrations
-  (core/calibration.calibrate_igps on the same run: evaluated in-sample, the board stays
-  where it was calibrated) and the chain with the *true* ``T_ics_scanner`` (the floor set by
-  the iGPS and the scans, with one i5IS epoch per scan and with the epochs fused).
+* **Table 2 (calibration error, eq. 13)**: as §5.1 does it, on a verification run after the
+  calibration (the board "at several different positions in the measurement space"): the
+  seed's ``igps-exp2`` run (the same iGPS installation, the board at 5.5 m and 12.6 m, every
+  sphere probed by the tracker's SMR, eq. 4), each sphere centre from every scan mapped by
+  ``T_tracker_igps @ T_igps_ics(t) @ T_ics_scanner`` against its probed centre; max / mean /
+  std.  The M-A / M-B / lsmetro calibrations come from core/calibration.calibrate_igps on
+  the seed's ``igps-cal`` run (never from the verification data); every method is
+  evaluated the same way (best-fit alignment of the verification run, the i5IS epochs of
+  the resting robot fused).  The chain floor rows use the true ``T_ics_scanner``.
 
-Experiments II-III (Tables 3-6) run on ``config/verify/scenarios/igps-exp2.yaml``: the
-board at 5.5 m and 12.6 m from the tracker on one line, every sphere probed by the SMR (the
+Experiments II-III (Tables 3-6) run on the same ``config/verify/scenarios/igps-exp2.yaml``:
+the board at 5.5 m and 12.6 m from the tracker on one line, every sphere probed by the SMR (the
 LT reference), the board scanned twice at each position (Experiment II: the 16 distances
 A-A' ... D-D', unit minus LT) and sphere A from 4 postures at each (Experiment III: 16
 posture combinations), with the M-A / M-B / lsmetro calibrations of the seed's igps-cal
@@ -98,6 +101,10 @@ def alignment(events, *, epochs_per_point: int = 10) -> dict[str, Any]:
             r = weighted_rigid(B, A, cov_b=np.array([pg[i][1] for i in ids]),
                                cov_a=np.array([pt[i][1] for i in ids]))
             T, cov_T = r.T_a_b, r.cov
+        # the fused monuments carry the white scatter only; the misfit of the alignment
+        # shows the iGPS's static (constant) error per axis, which every point also has
+        res = transform_points(T, B) - A
+        s2_static = float(np.sum(res ** 2) / max(3 * len(ids) - 6, 1))
         e3, sig = [], []
         for i in ids:
             t, x, C = ser[i]
@@ -106,7 +113,7 @@ def alignment(events, *, epochs_per_point: int = 10) -> dict[str, Any]:
             e3.extend(np.linalg.norm(d, axis=1))
             R = T[:3, :3]
             for k in pick:
-                S = R @ C[k] @ R.T + pt[i][1]
+                S = R @ C[k] @ R.T + pt[i][1] + np.eye(3) * s2_static
                 if cov_T is not None:
                     from lsmetro_ros.core.se3 import point_covariance_from_pose
                     S = S + point_covariance_from_pose(T, cov_T, x[k][None])[0]
@@ -186,11 +193,12 @@ def _sensor_pose_at(events, poses, t, pose_mode, max_gap_ns, rest):
     return T
 
 
-def unit_centres(events, *, T_tracker_igps, T_ics_scanner, radius: float,
-                 pose_mode: str = 'nearest', sigma: float | None = 1.0e-5,
-                 max_gap_ns: int = 200_000_000) -> list[tuple[str, np.ndarray]]:
-    """Sphere centres measured by the integrated unit, in the tracker frame:
-    ``[(viewpoint, centre (3,) m), ...]`` for every sphere of every scan."""
+def unit_observations(events, *, radius: float, pose_mode: str = 'nearest',
+                      sigma: float | None = 1.0e-5, max_gap_ns: int = 200_000_000
+                      ) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """What the integrated unit measures, before any calibration is applied:
+    ``[(viewpoint, T_igps_ics (4, 4), centre in the scanner frame (3,) m), ...]`` for every
+    sphere of every scan (the sphere fits are the costly part: done once per run)."""
     from lsmetro_ros.core.sphere_fit import fit_spheres
     from lsmetro_ros.verify import centres as ce
 
@@ -211,10 +219,42 @@ def unit_centres(events, *, T_tracker_igps, T_ics_scanner, radius: float,
             fits = fit_spheres(xyz, nominal_radius=radius, known_radius=True, sigma=sigma)
         except DegenerateError:
             continue
-        T = T_tracker_igps @ T_ig @ T_ics_scanner
         vp = str(info.get(p.get('scan_id'), {}).get('viewpoint', ''))
-        out.extend((vp, transform_points(T, f.centre[None])[0]) for f in fits)
+        out.extend((vp, T_ig, f.centre) for f in fits)
     return out
+
+
+def unit_centres(events, *, T_tracker_igps, T_ics_scanner, radius: float,
+                 pose_mode: str = 'nearest', sigma: float | None = 1.0e-5,
+                 max_gap_ns: int = 200_000_000, obs=None) -> list[tuple[str, np.ndarray]]:
+    """Sphere centres measured by the integrated unit, in the tracker frame:
+    ``[(viewpoint, centre (3,) m), ...]`` for every sphere of every scan (``obs``: the
+    :func:`unit_observations` of ``events``, computed here when None)."""
+    if obs is None:
+        obs = unit_observations(events, radius=radius, pose_mode=pose_mode, sigma=sigma,
+                                max_gap_ns=max_gap_ns)
+    return [(vp, transform_points(T_tracker_igps @ T_ig @ T_ics_scanner, c[None])[0])
+            for vp, T_ig, c in obs]
+
+
+def experiment_1(cell, events, *, T_tracker_igps, T_ics_scanner, pose_mode='dwell',
+                 gate_m: float = 0.01, obs=None, lt=None) -> np.ndarray:
+    """Experiment I (§5.1, eq. 13, Table 2) on a verification run: the calibration board at
+    positions other than where it was calibrated, each standard sphere's centre by the
+    tracker (SMR probe, eq. 4) against its centre from every scan of the unit mapped with
+    ``T_tracker_igps @ T_igps_ics(t) @ T_ics_scanner``; the (K,) 3D errors (m)."""
+    lt = probed_centres(cell, events) if lt is None else lt
+    ids = sorted(lt)
+    L = np.array([lt[i] for i in ids])
+    if obs is None:
+        obs = unit_observations(events, radius=0.0127, pose_mode=pose_mode)
+    errs = []
+    for _, c in unit_centres(events, T_tracker_igps=T_tracker_igps,
+                             T_ics_scanner=T_ics_scanner, radius=0.0127, obs=obs):
+        d = np.linalg.norm(L - c, axis=1)
+        if d.min() <= gate_m:
+            errs.append(float(d.min()))
+    return np.array(errs)
 
 
 def probed_centres(cell, events) -> dict[int, np.ndarray]:
@@ -233,16 +273,16 @@ def probed_centres(cell, events) -> dict[int, np.ndarray]:
 
 
 def experiments_2_3(cell, events, *, T_tracker_igps, T_ics_scanner, pose_mode='nearest',
-                    gate_m: float = 0.01) -> dict[str, np.ndarray]:
+                    gate_m: float = 0.01, obs=None, lt=None) -> dict[str, np.ndarray]:
     """Experiment II (board: 16 distances A-A' ... D-D', unit - LT) and III (sphere A from
     postures E-H at I and E'-H' at II: 16 distances, unit - LT); errors in m."""
-    lt = probed_centres(cell, events)
+    lt = probed_centres(cell, events) if lt is None else lt
     ids = sorted(lt)
     first = [i for i in ids if i < 700]
     second = [i for i in ids if i >= 700]
     radius = 0.0127
     uc = unit_centres(events, T_tracker_igps=T_tracker_igps, T_ics_scanner=T_ics_scanner,
-                      radius=radius, pose_mode=pose_mode)
+                      radius=radius, pose_mode=pose_mode, obs=obs)
     board: dict[int, list] = {}
     posture: dict[tuple[str, int], np.ndarray] = {}
     L = np.array([lt[i] for i in ids])
@@ -308,41 +348,75 @@ def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 
     al = alignment(events, epochs_per_point=int(c.get('epochs_per_point', 10)))
     say(f'seed {seed}: alignment mean 3D {np.mean(al["lsmetro"]["e3d"]) * 1e3:.4f} mm')
     out = {'seed': seed, 'alignment': al, 'notes': []}
-    T_true = cell.true_calibration().T_ics_scanner
-    for mode, lab in (('nearest', 'paper'), ('dwell', 'lsmetro')):
-        out[f'sphere_floor_{lab}'] = sphere_errors(
-            cell, events, T_tracker_igps=al[lab]['T_tracker_igps'], T_ics_scanner=T_true,
-            pose_mode=mode)
-    out['sphere_floor'] = out['sphere_floor_lsmetro']
     cals, notes = igps_calibrations(cell, events)
     out['notes'] += notes
     out['calibrations'] = {k: v[1] for k, v in cals.items()}
-    for lab, (T_cal, _) in cals.items():
-        # a static measurement: the unit's i5IS epochs of the resting robot averaged (as
-        # core/calibration's paper error does); the methods differ by their calibration
-        # and alignment only
-        mode = 'dwell'
-        al_lab = 'lsmetro' if lab == 'lsmetro' else 'paper'
-        out[f'sphere_{lab}'] = sphere_errors(
-            cell, events, T_tracker_igps=al[al_lab]['T_tracker_igps'], T_ics_scanner=T_cal,
-            pose_mode=mode)
+    if not exp23:  # the chain floor on the calibration run itself (no verification run)
+        out['sphere_floor'] = sphere_errors(
+            cell, events, T_tracker_igps=al['lsmetro']['T_tracker_igps'],
+            T_ics_scanner=cell.true_calibration().T_ics_scanner, pose_mode='dwell')
     if exp23:
-        say(f'seed {seed}: Experiments II-III (board at 5-6 m and 12-14 m)')
+        say(f'seed {seed}: Experiments I-III on the verification run (board at 5-6 m and '
+            f'12-14 m)')
         sc2 = cm.reduced_scenario(EXP2_SCENARIO, viewpoints=3) if quick else EXP2_SCENARIO
         c2 = Cell(sc2, seed=seed, grid_spacing_m=grid, tracker_noise_scale=noise_scale)
-        ev2 = c2.events()
-        al2 = alignment(ev2, epochs_per_point=int(c.get('epochs_per_point', 10)))
-        T_true2 = c2.true_calibration().T_ics_scanner
-        for mode, lab in (('nearest', 'paper'), ('dwell', 'lsmetro')):
-            out[f'exp23_{lab}'] = experiments_2_3(
-                c2, ev2, T_tracker_igps=al2[lab]['T_tracker_igps'], T_ics_scanner=T_true2,
-                pose_mode=mode)
-        for lab, (T_cal, _) in cals.items():
-            mode = 'dwell'
-            al_lab = 'lsmetro' if lab == 'lsmetro' else 'paper'
-            out[f'exp23_cal_{lab}'] = experiments_2_3(
-                c2, ev2, T_tracker_igps=al2[al_lab]['T_tracker_igps'], T_ics_scanner=T_cal,
-                pose_mode=mode)
+        out.update(verification_run(c2, {k: v[0] for k, v in cals.items()},
+                                    epochs_per_point=int(c.get('epochs_per_point', 10))))
+        out['sphere_floor'] = out['exp1_floor_lsmetro']
+    return out
+
+
+def verification_run(c2, cals: dict, *, epochs_per_point: int = 10) -> dict[str, Any]:
+    """Experiments I-III on a verification cell (``igps-exp2``, the seed of the calibration
+    run: the same iGPS installation) for the calibrations ``{label: T_ics_scanner}``.
+
+    Every calibration is evaluated the same way: the tracker-iGPS alignment of the
+    verification run by the paper's best fit, the i5IS epochs of the resting robot fused.
+    Keys ``exp1_cal_<label>`` (Table 2), ``exp23_cal_<label>`` (Tables 4, 6), and the floors
+    with the true ``T_ics_scanner`` (``exp1_floor_paper`` / ``exp23_paper``: one i5IS epoch
+    per scan, ``..._lsmetro``: fused epochs, weighted alignment).
+    """
+    ev2 = c2.events()
+    al2 = alignment(ev2, epochs_per_point=epochs_per_point)
+    T_true2 = c2.true_calibration().T_ics_scanner
+    lt = probed_centres(c2, ev2)
+    obs = {m: unit_observations(ev2, radius=0.0127, pose_mode=m) for m in ('nearest', 'dwell')}
+    out: dict[str, Any] = {'alignment_verification': al2}
+    for mode, lab in (('nearest', 'paper'), ('dwell', 'lsmetro')):
+        kw = dict(T_tracker_igps=al2[lab]['T_tracker_igps'], T_ics_scanner=T_true2,
+                  obs=obs[mode], lt=lt)
+        out[f'exp23_{lab}'] = experiments_2_3(c2, ev2, **kw)
+        out[f'exp1_floor_{lab}'] = experiment_1(c2, ev2, **kw)
+    for lab, T_cal in cals.items():
+        kw = dict(T_tracker_igps=al2['paper']['T_tracker_igps'], T_ics_scanner=T_cal,
+                  obs=obs['dwell'], lt=lt)
+        out[f'exp23_cal_{lab}'] = experiments_2_3(c2, ev2, **kw)
+        out[f'exp1_cal_{lab}'] = experiment_1(c2, ev2, **kw)
+    return out
+
+
+def heldout_calibration_errors(seed: int, cals: dict, *, grid_spacing_m=None,
+                               max_points=None) -> dict[str, dict]:
+    """The iGPS paper's calibration error (§5.1, eq. 13) of the calibrations ``{method:
+    T_ics_scanner}`` of seed ``seed``'s ``igps-cal`` run, measured as the paper does on data
+    the calibration has not seen: the seed's verification run (``igps-exp2``, the same iGPS
+    installation, the board at two other places, every sphere probed by the tracker), one
+    definition for every method (best-fit alignment, fused i5IS epochs).  ``{method: {'mean',
+    'max', 'n'} (mm)}`` and ``'true'`` for the true ``T_ics_scanner`` (the chain's floor)."""
+    from lsmetro_ros.sim.cell import Cell
+
+    c2 = Cell(EXP2_SCENARIO, seed=int(seed), grid_spacing_m=grid_spacing_m,
+              max_points=max_points)
+    ev2 = c2.events()
+    T_trk_igps = alignment(ev2)['paper']['T_tracker_igps']
+    lt = probed_centres(c2, ev2)
+    obs = unit_observations(ev2, radius=0.0127, pose_mode='dwell')
+    out = {}
+    for m, T in {**cals, 'true': c2.true_calibration().T_ics_scanner}.items():
+        e = experiment_1(c2, ev2, T_tracker_igps=T_trk_igps, T_ics_scanner=T, obs=obs, lt=lt)
+        out[m] = {'mean': float(e.mean()) * 1e3 if e.size else float('nan'),
+                  'max': float(e.max()) * 1e3 if e.size else float('nan'), 'n': int(e.size),
+                  'evaluation': 'held out: igps-exp2 verification run (iGPS §5.1)'}
     return out
 
 
@@ -360,8 +434,8 @@ def rows_from_runs(runs) -> list[cm.Row]:
                            vals['paper']['mean'], vals['lsmetro']['mean'], crlb,
                            note='CRLB column: mean predicted 3D sigma' if crlb else '',
                            detail={'seeds': n}))
-    floor = np.concatenate([r['sphere_floor_lsmetro'] for r in runs])
-    floor_p = np.concatenate([r['sphere_floor_paper'] for r in runs])
+    floor = np.concatenate([r.get('exp1_floor_lsmetro', np.zeros(0)) for r in runs])
+    floor_p = np.concatenate([r.get('exp1_floor_paper', np.zeros(0)) for r in runs])
     for table, ref, what in (('Table 2 (Experiment I)', TABLE2, ''),
                              ('Table 4 (Experiment II)', TABLE4, ''),
                              ('Table 6 (Experiment III)', TABLE6, '')):
@@ -370,7 +444,7 @@ def rows_from_runs(runs) -> list[cm.Row]:
 
         def errs(lab, key=key):
             if key is None:
-                parts = [r.get(f'sphere_{lab}') for r in runs]
+                parts = [r.get(f'exp1_cal_{lab}') for r in runs]
             else:
                 parts = [r.get(f'exp23_cal_{lab}', {}).get(key) for r in runs]
             if any(p is None for p in parts):
@@ -390,10 +464,13 @@ def rows_from_runs(runs) -> list[cm.Row]:
                     continue
                 rows.append(cm.Row(PAPER, f'{table} {meth} error {stat}', pv,
                                    st[stat] * 1e3, None if ls is None else ls[stat] * 1e3,
-                                   None, note='paper column: the M-A / M-B calibration with '
-                                              'best-fit alignment; lsmetro column: lsmetro '
-                                              'calibration, weighted alignment; i5IS epochs '
-                                              'of the resting robot fused in both',
+                                   None, note='held out: the calibrations of the seed\'s '
+                                              'igps-cal run evaluated on its verification '
+                                              'run (igps-exp2: board at 5.5 m and 12.6 m, '
+                                              'every sphere probed); paper column: M-A / '
+                                              'M-B, lsmetro column: lsmetro; for all: '
+                                              'best-fit alignment, i5IS epochs of the '
+                                              'resting robot fused',
                                    detail={'n': st['n']}))
     if floor.size and floor_p.size:
         st, sp = vf.error_statistics(floor), vf.error_statistics(floor_p)
@@ -401,9 +478,10 @@ def rows_from_runs(runs) -> list[cm.Row]:
             rows.append(cm.Row(PAPER, f'Table 2 chain floor (true T_ics_scanner) error {stat}',
                                None, sp[stat] * 1e3, st[stat] * 1e3, None,
                                note='not a paper method: the iGPS + scan chain with the true '
-                                    'calibration (the best any calibration can give); '
-                                    'paper column: one iGPS epoch per scan, lsmetro: epochs '
-                                    'of the resting robot fused',
+                                    'calibration on the verification run (the best any '
+                                    'calibration can give); paper column: one iGPS epoch '
+                                    'per scan, best-fit alignment; lsmetro: epochs of the '
+                                    'resting robot fused, weighted alignment',
                                detail={'n': st['n'], 'seeds': n}))
     for key, table in (('exp2', 'Table 4 (Experiment II)'), ('exp3', 'Table 6 (Experiment III)')):
         if not all(f'exp23_{lab}' in r for r in runs for lab in ('paper', 'lsmetro')):
@@ -475,7 +553,8 @@ def igps_test(*, bag=None, scenario='igps-cal', seed: int = 1, config: str = 'ig
                 cfg.get('igps', {}).get('mpe_limit_mm', 0.2))
     r = run_seed(seed, cfg, say=progress)
     e = r['alignment']['lsmetro']['e3d'] * 1e3
-    fl = r['sphere_floor'] * 1e3
+    cal = r.get('exp1_cal_lsmetro')
+    fl = (cal if cal is not None else r['sphere_floor']) * 1e3
     allv = np.concatenate([e, fl])
     return {'test': 'igps', 'procedure': __doc__.split('\n\n')[1],
             'criterion': f'every alignment / sphere error <= {lim:.3f} mm',
@@ -483,6 +562,9 @@ def igps_test(*, bag=None, scenario='igps-cal', seed: int = 1, config: str = 'ig
             'results': {'mpe_mm': float(allv.max()) if allv.size else None,
                         'alignment_mean_mm': float(e.mean()),
                         'alignment_max_mm': float(e.max()),
-                        'sphere_floor_mean_mm': float(fl.mean()) if fl.size else None,
-                        'note': 'M-A / M-B calibrations not available: sphere errors use the '
-                                'true T_ics_scanner'}}
+                        'sphere_mean_mm': float(fl.mean()) if fl.size else None,
+                        'sphere_max_mm': float(fl.max()) if fl.size else None,
+                        'note': ('sphere errors: Experiment I on the verification run with '
+                                 'the lsmetro calibration of the igps-cal run') if cal is not None
+                        else ('lsmetro calibration not available: sphere errors use the '
+                              'true T_ics_scanner on the calibration run')}}
