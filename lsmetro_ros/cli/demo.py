@@ -16,6 +16,25 @@ nests, carried by a robot on an AGV):
    the station transfer error (RLSHS Table 6), the key features against truth, and the
    report in ``OUT/report/report.md`` (+ ``report.html``, ``results.json``, figures).
 
+``--scenario igps``: the iGPS cell (Han et al., Sensors 2024, 24, 6114: 4 transmitters
+over ~10 x 10 x 5 m, a Gocator 3210 with two i5IS sensors, monuments for the tracker
+alignment; scenarios ``igps-field``, ``igps-cal``, ``igps-inspection``, ``igps-sse``):
+
+1. **field**: the tracker measures the 4 monuments while the iGPS measures their receivers
+   (``igps-field``); ``lsmetro field align-igps`` makes the field file with ``T_world_igps``
+   and its covariance (the paper's Experiment I alignment, Table 1);
+2. **calibration**: ``lsmetro calibrate lsmetro`` on the ``igps-cal`` run;
+3. **inspection, live**: as above, with the globalizer on the pose stream
+   ``/igps/sensor_pose`` (frame ``igps``) and no tracker (``igps-inspection``);
+4. **verification**: sphere spacing through the iGPS chain (metric tool at 4 placements
+   across the volume, ``igps-sse``, criterion in ``config/verify/igps-cell.yaml``), the
+   alignment and calibration numbers, the key features against truth, the report.
+
+The iGPS steps run at most 10x real time (``--rate`` above is capped): ``/robot/moving``
+carries no stamp, so a bag holds its receive time, and at 50x the recorder received it
+seconds of sim time late (dwells merged, a calibration 100 mm off).  ``--quick`` simulates
+each iGPS step's plan only up to a cut-off (fewer scans; the test's reduced form).
+
 ``OUT`` keeps everything the job made: ``field.yaml``, ``calibration.yaml`` and their
 reports, ``bags/`` (survey, calibration run, raw and globalized inspection, SSE run),
 ``logs/`` of the node processes, ``summary.json``.
@@ -25,6 +44,7 @@ files are replaced atomically, its bags rewritten).  Example::
 
     lsmetro demo --out demo_out
     lsmetro demo --out demo_out --seed 3
+    lsmetro demo --scenario igps --out demo_igps
 """
 from __future__ import annotations
 
@@ -45,6 +65,16 @@ CELLS = {
     'rlshs': {'field': 'rlshs-field', 'calibration': 'rlshs-mnct',
               'inspection': 'rlshs-inspection', 'sse': 'rlshs-sse',
               'sphere_radius_m': 0.0127, 'calibration_method': 'lsmetro'},
+    # the iGPS as pose reference: 10 Hz i5IS sensor poses (gap 0.1 s; 0.3 s tolerates two
+    # lost epochs), sim rate capped (see the module docstring), --quick cut-offs (sim s)
+    'igps': {'kind': 'igps', 'field': 'igps-field', 'calibration': 'igps-cal',
+             'inspection': 'igps-inspection', 'sse': 'igps-sse',
+             'sphere_radius_m': 0.0127, 'calibration_method': 'lsmetro',
+             'pose_topic': '/igps/sensor_pose', 'station': 'igps', 'max_pose_gap_s': 0.3,
+             'max_rate': 10.0, 'verify_config': 'igps-cell',
+             # --quick: sphere 1 from 8 postures (no board views), the first LMA and two
+             # balls, the first two tool placements
+             'quick_end_s': {'calibration': 145.0, 'inspection': 103.0, 'sse': 123.0}},
 }
 
 #: The step-and-scan cell: the tracker measures the four ICS nests one after the other
@@ -67,7 +97,11 @@ def register(sub) -> None:
                    help='built-in cell (default rlshs)')
     p.add_argument('--seed', type=int, default=0, help='simulation seed (default 0)')
     p.add_argument('--rate', type=float, default=50.0,
-                   help='sim seconds per wall second of the live steps (default 50)')
+                   help='sim seconds per wall second of the live steps (default 50; the igps '
+                        'cell caps it at 10)')
+    p.add_argument('--quick', action='store_true',
+                   help='igps cell only: each step\'s plan simulated up to a cut-off (fewer '
+                        'scans)')
     p.set_defaults(func=run)
 
 
@@ -98,18 +132,24 @@ def _fresh(path: Path) -> Path:
 
 
 def run(args) -> int:
-    summary = run_demo(args.out, cell=args.scenario, seed=args.seed, rate=args.rate)
+    summary = run_demo(args.out, cell=args.scenario, seed=args.seed, rate=args.rate,
+                       quick=args.quick)
     print(format_summary(summary))
     return 0 if summary.get('passed', False) else 1
 
 
-def run_demo(out, *, cell: str = 'rlshs', seed: int = 0, rate: float = 50.0) -> dict[str, Any]:
+def run_demo(out, *, cell: str = 'rlshs', seed: int = 0, rate: float = 50.0,
+             quick: bool = False) -> dict[str, Any]:
     """Run the four steps into ``out``; returns the summary (also ``out/summary.json``)."""
     from lsmetro_ros.io.fileio import write_json_atomic
 
     if cell not in CELLS:
         raise InputError('--scenario', f'one of {sorted(CELLS)}', cell)
     spec = CELLS[cell]
+    if spec.get('kind') == 'igps':
+        return run_igps_demo(out, spec, cell=cell, seed=seed, rate=rate, quick=quick)
+    if quick:
+        raise InputError('--quick', 'the igps cell (the rlshs cell has no reduced form)', cell)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     bags = out / 'bags'
@@ -160,6 +200,70 @@ def run_demo(out, *, cell: str = 'rlshs', seed: int = 0, rate: float = 50.0) -> 
     return summary
 
 
+def run_igps_demo(out, spec: dict, *, cell: str, seed: int, rate: float,
+                  quick: bool = False) -> dict[str, Any]:
+    """The four steps on the iGPS cell (see the module docstring)."""
+    from lsmetro_ros.io.fileio import write_json_atomic
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    bags = out / 'bags'
+    bags.mkdir(exist_ok=True)
+    log = _Log()
+    timings: dict[str, float] = {}
+    s = str(seed)
+    rate = min(float(rate), float(spec['max_rate']))
+    cut = spec['quick_end_s'] if quick else {}
+    log(f'iGPS cell at {rate:g}x real time{" (quick: plans cut short)" if quick else ""}')
+
+    def sim(step, scenario, bag):
+        argv = ['simulate', scenario, '--out', str(_fresh(bag)), '--seed', s, '--rate',
+                str(rate), '--force', '--quiet']
+        if cut.get(step):
+            argv += ['--end-time', str(cut[step])]
+        _cli(argv, f'{step} (simulate)')
+
+    # 1. field: the iGPS frame in world from the monuments -------------------------------
+    t = time.monotonic()
+    log(f'1/4 field: tracker on the monuments, iGPS on their receivers ({spec["field"]})')
+    sim('field', spec['field'], bags / 'field')
+    log('1/4 field: T_world_igps (weighted registration of the fused monuments)')
+    _cli(['field', 'align-igps', str(bags / 'field'), '--out', str(out / 'field.yaml'),
+          '--report', str(out / 'field_report.json'), '--quiet'], 'field (align-igps)')
+    timings['field_s'] = time.monotonic() - t
+
+    # 2. calibration ---------------------------------------------------------------------
+    t = time.monotonic()
+    log(f'2/4 calibration: simulating the calibration run ({spec["calibration"]})')
+    sim('calibration', spec['calibration'], bags / 'calibration')
+    log(f'2/4 calibration: T_ics_scanner by method {spec["calibration_method"]}')
+    _cli(['calibrate', spec['calibration_method'], str(bags / 'calibration'),
+          '--out', str(out / 'calibration.yaml'), '--report',
+          str(out / 'calibration_report.json'), '--quiet'], 'calibration')
+    timings['calibration_s'] = time.monotonic() - t
+
+    # 3. live inspection -----------------------------------------------------------------
+    t = time.monotonic()
+    log(f'3/4 inspection: {spec["inspection"]} live (pose stream {spec["pose_topic"]}), '
+        'globalizer + feature_node + recorder as separate processes')
+    live = run_live_inspection(out, spec, seed=seed, rate=rate, log=log,
+                               end_time=cut.get('inspection'))
+    timings['inspection_s'] = time.monotonic() - t
+
+    # 4. verification and report -----------------------------------------------------------
+    t = time.monotonic()
+    log(f'4/4 verification: sphere spacing through the iGPS chain ({spec["sse"]})')
+    sim('sse', spec['sse'], bags / 'sse')
+    verification = verify_igps(out, spec, live, log=log)
+    timings['verification_s'] = time.monotonic() - t
+
+    summary = {'cell': cell, 'seed': seed, 'out': str(out), 'rate': rate, 'quick': quick,
+               'timings_s': timings, 'total_s': time.monotonic() - log.t0, 'inspection': live,
+               **verification}
+    write_json_atomic(out / 'summary.json', summary)
+    return summary
+
+
 # --- step 3 -----------------------------------------------------------------------------
 
 def _node_process(name: str, params: dict[str, Any], log_path: Path) -> subprocess.Popen:
@@ -191,7 +295,8 @@ def _stop(procs: list[subprocess.Popen], grace_s: float = 15.0) -> None:
         p._log_file.close()  # type: ignore[attr-defined]
 
 
-def run_live_inspection(out: Path, spec: dict, *, seed: int, rate: float, log) -> dict:
+def run_live_inspection(out: Path, spec: dict, *, seed: int, rate: float, log,
+                        end_time: float | None = None) -> dict:
     """Step 3: instruments (composed, with the raw recorder) + globalizer, feature_node and
     a second recorder as separate processes; returns counts and the feature list."""
     from lsmetro_ros.cli.simulate import simulate
@@ -204,11 +309,17 @@ def run_live_inspection(out: Path, spec: dict, *, seed: int, rate: float, log) -
     procs = [
         _node_process('globalizer', {**common, 'calibration_file': str(out / 'calibration.yaml'),
                                      'field_file': str(out / 'field.yaml'),
-                                     'max_pose_gap_s': MAX_POSE_GAP_S, 'max_wait_s': 10.0,
-                                     'uncertainty': 'sigma'}, logs / 'globalizer.log'),
+                                     'max_pose_gap_s': spec.get('max_pose_gap_s',
+                                                                MAX_POSE_GAP_S),
+                                     'max_wait_s': 10.0, 'uncertainty': 'sigma',
+                                     **({'pose_topic': spec['pose_topic']}
+                                        if 'pose_topic' in spec else {})},
+                      logs / 'globalizer.log'),
         _node_process('feature_node', {**common, 'sphere_radius_m': spec['sphere_radius_m'],
                                        'calibration_file': str(out / 'calibration.yaml'),
-                                       'field_file': str(out / 'field.yaml')},
+                                       'field_file': str(out / 'field.yaml'),
+                                       **({'station': spec['station']}
+                                          if 'station' in spec else {})},
                       logs / 'feature_node.log'),
         _node_process('recorder', {**common, 'output': str(global_bag),
                                    'topics': "['/global/points','/global/scanner_pose',"
@@ -222,7 +333,7 @@ def run_live_inspection(out: Path, spec: dict, *, seed: int, rate: float, log) -
         if dead:
             raise DemoError(f'step inspection: a node process died at start (see {logs})')
         res = simulate(spec['inspection'], raw_bag, seed=seed, rate=rate, force=True,
-                       progress=False)
+                       progress=False, **({'end_time': end_time} if end_time else {}))
         log(f'3/4 inspection: instruments done ({res["messages"]} messages recorded); '
             'waiting for the globalizer and the feature node')
         n_clouds = int(res['counts'].get('/scanner/points', 0))
@@ -320,11 +431,49 @@ def verify_and_report(out: Path, spec: dict, live: dict, *, seed: int, log) -> d
             'transfer': transfer, 'features': res.get('features')}
 
 
+def verify_igps(out: Path, spec: dict, live: dict, *, log) -> dict:
+    """Step 4 of the iGPS cell (lsmetro_ros.verify.igps_cell)."""
+    from lsmetro_ros.verify.igps_cell import verify_and_report as verify
+
+    res = verify(out / 'report', field_file=out / 'field.yaml',
+                 calib_file=out / 'calibration.yaml', field_report=out / 'field_report.json',
+                 calib_report=out / 'calibration_report.json',
+                 inspection_bag=live['global_bag'], truth=Path(live['raw_bag']) / 'truth.yaml',
+                 sse_bag=out / 'bags' / 'sse', live=live, config=spec['verify_config'],
+                 progress=lambda m: log(f'4/4 {m}'))
+    sse = res.get('sse') or {}
+    return {'passed': bool(sse.get('passed', False)), 'report': str(out / 'report' / 'report.md'),
+            'sse': sse, 'alignment': res.get('alignment'), 'calibration': res.get('calibration'),
+            'features': res.get('features')}
+
+
+def _format_igps(summary: dict) -> list[str]:
+    nan = float('nan')
+    lines = []
+    sse = summary.get('sse') or {}
+    if sse:
+        lines.append(f'  sphere spacing through the iGPS chain: MPE {sse.get("mpe_mm", nan):.3f} '
+                     f'mm, ME {sse.get("me_mm", nan):.3f} mm (limit {sse.get("limit_mm", nan):.1f}'
+                     f' mm)')
+    al = summary.get('alignment') or {}
+    if al:
+        lines.append(f'  iGPS alignment (Table 1 measure): mean {al.get("mean_mm", nan):.4f} mm, '
+                     f'max {al.get("max_mm", nan):.4f} mm (paper 0.0465 / 0.0688 mm)')
+    ca = summary.get('calibration') or {}
+    if ca.get('translation_error_mm') is not None:
+        lines.append(f'  calibration ({ca.get("method")}): {ca["translation_error_mm"]:.4f} mm, '
+                     f'{ca.get("rotation_error_deg", nan):.5f} deg from truth')
+    return lines
+
+
 def format_summary(summary: dict) -> str:
     """The headline numbers, for the terminal."""
     lines = [f'lsmetro demo ({summary["cell"]}, seed {summary["seed"]}): '
              f'{"PASS" if summary.get("passed") else "FAIL"} in {summary["total_s"]:.0f} s']
     sse = summary.get('sse') or {}
+    if CELLS.get(summary.get('cell'), {}).get('kind') == 'igps':
+        lines += _format_igps(summary)
+        sse = {}
     if sse:
         lines.append(f'  sphere spacing error: MPE {sse.get("mpe_mm", float("nan")):.3f} mm, '
                      f'ME {sse.get("me_mm", float("nan")):.3f} mm '
@@ -338,7 +487,9 @@ def format_summary(summary: dict) -> str:
                  f'globalized live, {insp.get("dropped", 0)} dropped')
     feats = summary.get('features') or {}
     if isinstance(feats, dict) and feats.get('n'):
-        lines.append(f'  key features (RLSHS Table 8): {feats.get("matched", 0)} of '
+        what = 'key features (RLSHS Table 8)' if summary.get('cell') == 'rlshs' else \
+            'key features'
+        lines.append(f'  {what}: {feats.get("matched", 0)} of '
                      f'{feats["n"]} matched to truth, centre error RMS '
                      f'{feats.get("rms_error_mm", float("nan")):.3f} mm, max '
                      f'{feats.get("max_error_mm", float("nan")):.3f} mm, normalised-error '

@@ -15,6 +15,14 @@ else from ``certificates.yaml`` or ``bars.yaml`` beside the bag, else from the p
 certificate data of ``--scenario NAME`` (the design coordinates of its artifacts, never its
 truth); without any, the field is built without length constraints (a warning says so).
 
+``align-igps`` makes the field of an iGPS cell (iGPS paper section 4.1 step 1, Table 1): the
+tracker (its frame = world) measures the SMRs of the monuments (``/tracker/measurements``
+rows of kind 4), the iGPS their receivers (``/igps/receivers``); ``T_world_igps`` is the
+covariance-weighted registration of the fused monument positions (core/igps_alignment.py).
+The field file holds the station ``igps`` (``T_world_igps`` and its covariance) and the
+monuments as GCPs; the report gives the residuals, Table 1's single-epoch alignment errors
+and, with ``truth.yaml`` beside the bag, the errors of ``T_world_igps`` against truth.
+
 ``study`` runs the whole build on ``--seeds`` simulated cells (no DDS, the same events the
 nodes publish) and prints the means that issue 4's targets are stated in; ``--gross`` adds
 gross range errors to a fraction of the GCP measurements and checks that all are found;
@@ -27,6 +35,9 @@ Examples::
         --scenario rlshs-field
     lsmetro field build out/field_bag --out out/field_free.yaml --datum free --method rlshs
     lsmetro field study --seeds 20 --json
+    lsmetro simulate igps-field --out out/igps_field_bag --seed 1 --rate 10
+    lsmetro field align-igps out/igps_field_bag --out out/igps_field.yaml \\
+        --report out/igps_field.json
     lsmetro field study --seeds 20 --gross 0.02 --json
 """
 from __future__ import annotations
@@ -57,6 +68,18 @@ def register(sub) -> None:
     b.add_argument('--no-truth', action='store_true', help='ignore a truth.yaml beside the bag')
     b.add_argument('--quiet', action='store_true', help='no progress on stderr')
     b.set_defaults(func=run_build)
+    a = fsub.add_parser('align-igps', help='the iGPS frame in world from monuments '
+                        '(iGPS paper section 4.1, Table 1)', description=__doc__,
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    a.add_argument('bag', metavar='BAG_DIR',
+                   help='rosbag2 directory with /tracker/measurements and /igps/receivers')
+    a.add_argument('--out', required=True, metavar='FIELD.yaml', help='field file to write')
+    a.add_argument('--report', metavar='REPORT.json', help='report to write')
+    a.add_argument('--epochs-per-point', type=int, default=10, metavar='N',
+                   help='single iGPS epochs per monument for the Table 1 errors (default 10)')
+    a.add_argument('--no-truth', action='store_true', help='ignore a truth.yaml beside the bag')
+    a.add_argument('--quiet', action='store_true', help='no progress on stderr')
+    a.set_defaults(func=run_align_igps)
     s = fsub.add_parser('study', help='the build over many simulated seeds (issue 4 targets)',
                         description=__doc__,
                         formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -243,6 +266,111 @@ def run_build(args) -> int:
     if 'gcp_rms_error_mm' in m:
         line += (f', GCP RMS error {m["gcp_rms_error_mm"] * 1e3:.1f} um '
                  f'(CRLB ratio {m["crlb_ratio"]:.3f})')
+    print(line)
+    return 0
+
+
+# ---------------------------------------------------------------- align-igps
+
+def align_igps_bag(bag, out, *, report=None, epochs_per_point: int = 10, truth: bool = True,
+                   progress=None) -> dict:
+    """Align the iGPS of ``bag`` to world (the tracker's frame) and write the field file
+    ``out`` (station ``igps``) and the report; returns the report."""
+    import numpy as np
+
+    from lsmetro_ros.core import igps_alignment as ia
+    from lsmetro_ros.core.fieldbuild import rows_from_payloads
+    from lsmetro_ros.core.se3 import boxminus, invert, rotation_angle, transform_points
+    from lsmetro_ros.io.bag import read_payloads
+    from lsmetro_ros.io.extrinsics import Field, Station, write_field
+    from lsmetro_ros.io.fileio import load_yaml, provenance, write_json_atomic
+
+    say = progress or (lambda s: None)
+    bag = Path(bag)
+    if not (bag / 'metadata.yaml').exists():
+        raise FileFormatError(bag, 'not a rosbag2 directory (no metadata.yaml)')
+    say(f'reading {bag}')
+    trk, igps, frames = [], [], set()
+    for _t, topic, p in read_payloads(bag, ['/tracker/measurements', '/igps/receivers']):
+        if topic == '/tracker/measurements':
+            trk.append(p)
+            frames.add(str(p.get('frame_id', '')) if isinstance(p, dict) else '')
+        else:
+            igps.append(p)
+    rows = rows_from_payloads(trk)
+    mon_frames = {str(p.get('frame_id', '')) for p in trk if isinstance(p, dict) and np.any(
+        np.asarray((p['points'] if 'points' in p else p)['kind']) == ia.KIND_MONUMENT)}
+    if len(mon_frames) > 1:
+        raise FileFormatError(bag, f'monuments measured from {sorted(mon_frames)}: one tracker '
+                              'station (its frame is world) is expected', '/tracker/measurements')
+    world, ig = ia.monuments_from_rows(rows, igps)
+    say(f'{len(world)} monuments measured by the tracker, {len(ig)} seen by the iGPS '
+        f'({len(igps)} epochs)')
+    al = ia.align_igps(world, ig)
+    e3 = ia.epoch_alignment_errors(al, ig, epochs_per_monument=epochs_per_point)
+    sig = np.sqrt(np.diag(al.covariance))
+    rep = {'method': 'lsmetro (weighted rigid registration of the fused monuments)',
+           'tracker_frame': next(iter(mon_frames), None), 'monuments': al.ids,
+           'epochs': al.info['epochs_igps'], 'tracker_shots': al.info['shots_world'],
+           'variance_factor': al.variance_factor, 'chi2': al.chi2, 'dof': al.dof,
+           'covariance_scale': al.covariance_scale,
+           'residuals_mm': {int(i): (al.residuals_world[k] * 1e3).tolist()
+                            for k, i in enumerate(al.ids)},
+           'residual_rms_mm': float(np.sqrt(np.mean(np.sum(al.residuals_world ** 2, 1))) * 1e3),
+           'sigma_translation_mm': (sig[:3] * 1e3).tolist(),
+           'sigma_rotation_deg': np.rad2deg(sig[3:]).tolist(),
+           'alignment_error_mm': {'mean': float(e3.mean() * 1e3), 'max': float(e3.max() * 1e3),
+                                  'n': int(e3.size), 'epochs_per_monument': epochs_per_point,
+                                  'measure': 'iGPS paper Table 1, 3D: |T_world_igps p_igps '
+                                             '- p_tracker| of single iGPS epochs'}}
+    tpath = bag / 'truth.yaml'
+    if truth and tpath.exists():
+        T_true = np.asarray(load_yaml(tpath)['frames']['T_world_igps'], dtype=np.float64)
+        d = boxminus(al.T_world_igps, T_true)
+        # the error where it matters: at the monuments (the origin of igps is in a corner)
+        p_igps = transform_points(invert(T_true), al.points_world)
+        pe = np.linalg.norm(transform_points(al.T_world_igps, p_igps) - al.points_world, axis=1)
+        rep['truth'] = {'point_error_mm': {'max': float(pe.max() * 1e3),
+                                           'mean': float(pe.mean() * 1e3)},
+                        'translation_error_mm': float(np.linalg.norm(d[:3]) * 1e3),
+                        'rotation_error_deg': float(np.rad2deg(rotation_angle(
+                            al.T_world_igps[:3, :3] @ T_true[:3, :3].T))),
+                        'mahalanobis_sq': float(d @ np.linalg.solve(al.covariance, d)),
+                        'note': 'chi-square with 6 dof expected (mean 6)'}
+        say('truth.yaml found: the report compares T_world_igps against truth')
+    prov = provenance('lsmetro field align-igps', {'bag': bag})
+    fld = Field(stations={'igps': Station('igps', al.T_world_igps, al.covariance)},
+                gcps={int(i): (al.points_world[k], al.cov_world[k])
+                      for k, i in enumerate(al.ids)},
+                datum='station1', method='igps-alignment', variance_factor=al.variance_factor,
+                residuals={'rms_m': rep['residual_rms_mm'] * 1e-3,
+                           'alignment_error_mm': rep['alignment_error_mm']},
+                provenance=prov,
+                extra={'covariance_scale': 'a priori x max(1, variance_factor) = '
+                                           f'{al.covariance_scale:.3f}',
+                       'gcps_are': 'the monuments (tracker SMR positions, fused)'})
+    write_field(out, fld)
+    say(f'wrote {out}')
+    rep['provenance'] = prov
+    rep['field_file'] = str(out)
+    if report:
+        write_json_atomic(report, rep)
+        say(f'wrote {report}')
+    return rep
+
+
+def run_align_igps(args) -> int:
+    rep = align_igps_bag(args.bag, args.out, report=args.report,
+                         epochs_per_point=args.epochs_per_point, truth=not args.no_truth,
+                         progress=_progress(args.quiet))
+    a = rep['alignment_error_mm']
+    line = (f'T_world_igps from {len(rep["monuments"])} monuments: residual RMS '
+            f'{rep["residual_rms_mm"]:.4f} mm, variance factor {rep["variance_factor"]:.2f}; '
+            f'alignment error (Table 1) mean {a["mean"]:.4f} mm, max {a["max"]:.4f} mm')
+    if 'truth' in rep:
+        line += (f'; against truth {rep["truth"]["point_error_mm"]["max"] * 1e3:.1f} um '
+                 f'(largest at the monuments), {rep["truth"]["rotation_error_deg"] * 3600:.2f} '
+                 'arcsec')
     print(line)
     return 0
 

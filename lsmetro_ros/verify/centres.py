@@ -92,11 +92,14 @@ def fuse_poses(Ts, covs) -> tuple[np.ndarray, np.ndarray]:
     return T, 0.5 * (cov + cov.T)
 
 
-def scan_poses(events, *, pose_mode: str = 'nearest', max_gap_ns: int = 3_000_000_000
+def scan_poses(events, *, pose_mode: str = 'nearest', max_gap_ns: int = 3_000_000_000,
+               pose_topic: str = '/tracker/ics_pose'
                ) -> dict[int, tuple[str, str, np.ndarray, np.ndarray]]:
     """``{scan_id: (pose_key, station, T_station_ics, cov)}`` for every scan with a pose.
 
     A scan with no ICS pose of a resting scanner within ``max_gap_ns`` is left out.
+    ``pose_topic``: ``/tracker/ics_pose`` (station ``tracker_<k>``) or ``/igps/sensor_pose``
+    (station ``igps``); the station is the pose's ``frame_id``.
     """
     if pose_mode not in POSE_MODES:
         raise InputError('pose_mode', f'one of {POSE_MODES}', pose_mode)
@@ -110,7 +113,7 @@ def scan_poses(events, *, pose_mode: str = 'nearest', max_gap_ns: int = 3_000_00
         return None
 
     poses = [(t, p['frame_id'], np.asarray(p['T']), np.asarray(p['covariance']))
-             for t, topic, p in evs if topic == '/tracker/ics_pose']
+             for t, topic, p in evs if topic == pose_topic]
     scans = [(p['scan_id'], t) for t, topic, p in evs if topic == '/scanner/info']
     out = {}
     for sid, t in scans:

@@ -75,7 +75,8 @@ def sse_from_events(events, certificates: dict, *, T_world_station: dict,
                     pose_mode: str = 'dwell', nominal_radius: float = 0.0127,
                     scanner_sigma: float | None = None, fits=None, truth: dict | None = None,
                     calibration_sigma_m: float = 0.0, gate_m: float = 0.005,
-                    plate_aid: dict | None = None, progress=None) -> SseOutcome:
+                    plate_aid: dict | None = None, pose_topic: str = '/tracker/ics_pose',
+                    max_gap_ns: int = 3_000_000_000, progress=None) -> SseOutcome:
     """The SSE test on one run's events.
 
     T_world_station : ``{station: (T, cov)}`` (the field); T_ics_scanner / cov : calibration;
@@ -91,7 +92,8 @@ def sse_from_events(events, certificates: dict, *, T_world_station: dict,
     if fits is None:
         fits = ce.fit_scans(events, nominal_radius=nominal_radius, sigma=scanner_sigma,
                             progress=progress)
-    poses = ce.scan_poses(events, pose_mode=pose_mode)
+    poses = ce.scan_poses(events, pose_mode=pose_mode, pose_topic=pose_topic,
+                          max_gap_ns=max_gap_ns)
     kept, pw, Cw = ce.world_centres([ce.CentreObs(**vars(o)) for o in fits], poses,
                                     T_world_station=T_world_station,
                                     T_ics_scanner=T_ics_scanner,
