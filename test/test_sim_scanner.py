@@ -6,7 +6,12 @@ import yaml
 from lsmetro_ros.core.se3 import make_transform, transform_points
 from lsmetro_ros.errors import FileFormatError
 from lsmetro_ros.sim import scene as sc
-from lsmetro_ros.sim.scanner import CLOUD_DTYPE, Scanner
+from lsmetro_ros.sim.scanner import (
+    CLOUD_DTYPE,
+    Scanner,
+    sphere_spacing_length,
+    vdi2634_test,
+)
 from lsmetro_ros.sim.scenario import config_dir
 
 GOCATOR = config_dir() / 'instruments' / 'gocator3.yaml'
@@ -26,9 +31,19 @@ def _xyz(cloud):
     return np.stack([cloud['x'], cloud['y'], cloud['z']], 1).astype(np.float64)
 
 
+def _spec(tmp, **acc):
+    """The Gocator file with ``accuracy`` keys changed (a path)."""
+    data = yaml.safe_load(GOCATOR.read_text())
+    data['accuracy'].update(acc)
+    p = tmp / 'scanner.yaml'
+    p.write_text(yaml.safe_dump(data))
+    return str(p)
+
+
 @pytest.fixture(scope='module')
-def scan():
-    s = Scanner(str(GOCATOR))
+def scan(tmp_path_factory):
+    # the per-point noise alone (the exposure's strain is tested on its own below)
+    s = Scanner(_spec(tmp_path_factory.mktemp('spec'), per_scan_strain=0.0))
     surfaces, ball, plate = _scene()
     rng = np.random.default_rng(0)
     cloud, names, true_s = s.scan(T_WS, surfaces, rng, with_truth=True)
@@ -184,3 +199,55 @@ def test_per_scan_rigid_error_option(tmp_path):
     with pytest.raises(FileFormatError, match=r"accuracy.per_scan_rotation_deg': expected a "
                        r"number <= 1"):
         Scanner(str(p))
+
+
+def test_strain_of_an_exposure(tmp_path):
+    s = Scanner(_spec(tmp_path, per_scan_strain=4e-4), grid_spacing_m=5e-4)
+    assert s.strain_sigma == 4e-4
+    plate = sc.PlanePatch([1.0, 2.0, 0.49], np.eye(3), (0.2, 0.2), name='plate')
+    rows = []
+    for k in range(300):
+        cl, names, true_s = s.scan(T_WS, [plate], np.random.default_rng(k), with_truth=True)
+        m = names == 'plate'
+        d, t = _xyz(cl)[m], true_s[m]
+        # the strain moves a point by E p: fit E's x row from the plane's points (z ~ const)
+        A = np.c_[t[:, 0], t[:, 1], t[:, 2]]
+        rows.append(np.linalg.lstsq(A, (d - t)[:, 0], rcond=None)[0])
+    rows = np.array(rows)
+    # E_xx ~ N(0, s^2), E_xy ~ N(0, s^2 / 2), symmetric (the y row gives E_yx = E_xy)
+    assert np.std(rows[:, 0]) == pytest.approx(4e-4, rel=0.15)
+    assert np.std(rows[:, 1]) == pytest.approx(4e-4 / np.sqrt(2), rel=0.15)
+
+
+@pytest.mark.parametrize('name,n', [('gocator3', 150), ('gocator3210', 150)])
+def test_vdi2634_sphere_spacing_gives_the_data_sheet_figure(name, n):
+    """The instrument file's VDI/VDE figure, read as 2 sigma of the sphere-spacing error SD
+    of two balls in one view (at 0.3 x the volume diagonal), is what a simulated 2634-2 test
+    of the scanner alone measures; the probing size and form errors stay within it."""
+    s = Scanner(str(config_dir() / 'instruments' / f'{name}.yaml'))
+    vde = s.sigma * s.spec.coverage_k
+    r = vdi2634_test(s, np.random.default_rng(11), n_placements=n)
+    assert r['length_m'] == pytest.approx(sphere_spacing_length(s))
+    # 150 placements: 2 x RMS known to ~6 % (1 sigma)
+    assert 0.8 * vde < r['SD_2sigma'] < 1.2 * vde, r['SD_2sigma']
+    assert r['PS_2sigma'] < vde and r['PF_2sigma'] < vde
+    # without the strain the per-point noise alone leaves SD far below the figure
+    s.strain_sigma = 0.0
+    r0 = vdi2634_test(s, np.random.default_rng(11), n_placements=20)
+    assert r0['SD_2sigma'] < 0.1 * vde
+
+
+def test_exposure_covariance_matches_the_draws():
+    """Monte Carlo check of core.sphere_fit.exposure_covariance against sim's draws."""
+    from lsmetro_ros.core.sphere_fit import exposure_covariance
+    from lsmetro_ros.sim.scanner import draw_strain
+
+    c = np.array([[-0.017, 0.007, -0.003], [0.012, -0.008, 0.004], [0.001, 0.010, 0.006]])
+    rng = np.random.default_rng(5)
+    d = np.array([(c @ draw_strain(rng, 3e-4).T).reshape(-1) for _ in range(20000)])
+    C = exposure_covariance(c, strain_sigma=3e-4)
+    emp = np.cov(d.T)
+    scale = np.sqrt(np.outer(np.diag(C), np.diag(C)))
+    assert np.abs(emp - C).max() < 0.05 * scale.max()
+    with pytest.raises(Exception, match='strain_sigma'):
+        exposure_covariance(c, strain_sigma=-1.0)

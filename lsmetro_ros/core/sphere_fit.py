@@ -31,7 +31,7 @@ from lsmetro_ros.core.se3 import as_points
 from lsmetro_ros.errors import DegenerateError, InputError
 
 __all__ = ['SphereFit', 'fit_sphere', 'fit_probed_sphere', 'ransac_sphere', 'fit_spheres',
-           'sphere_jacobian', 'sphere_crlb']
+           'sphere_jacobian', 'sphere_crlb', 'exposure_covariance']
 
 
 @dataclass
@@ -416,3 +416,41 @@ def fit_spheres(points, *, nominal_radius: float, known_radius: bool = False,
         raise DegenerateError(f'sphere scan: found {len(fits)} of {expected} expected spheres'
                               + (': ' + '; '.join(d_['reason'] for d_ in diag) if diag else ''))
     return fits
+
+
+def exposure_covariance(centres, *, strain_sigma: float = 0.0, translation_sigma: float = 0.0,
+                        rotation_sigma: float = 0.0) -> np.ndarray:
+    """(3m, 3m) covariance of the systematic error one exposure gives the centres (m, 3).
+
+    The scanner error model of ``sim/scanner.py`` (docs/sim.md): a random symmetric strain
+    ``E`` of the scanner frame about its origin (``std(u^T E u) = strain_sigma`` for every
+    unit ``u``: diagonal variance ``s^2``, off-diagonal ``s^2 / 2``), a rigid translation
+    (``translation_sigma`` m per axis) and rotation (``rotation_sigma`` rad per axis).  A
+    centre ``c`` moves by ``E c + t + dtheta x c``; the same draw moves every centre of the
+    exposure, so the blocks between centres are not zero.  ``centres`` in the scanner frame
+    (m); the result in m^2.
+    """
+    c = as_points(centres, 'centres')
+    m = c.shape[0]
+    for name, v in (('strain_sigma', strain_sigma), ('translation_sigma', translation_sigma),
+                    ('rotation_sigma', rotation_sigma)):
+        if not (np.isfinite(v) and v >= 0):
+            raise InputError(name, 'a non-negative number', v)
+    # E c = M(c) e, e = (Exx, Eyy, Ezz, Exy, Exz, Eyz)
+    M = np.zeros((m, 3, 6))
+    x, y, z = c[:, 0], c[:, 1], c[:, 2]
+    M[:, 0, 0], M[:, 0, 3], M[:, 0, 4] = x, y, z
+    M[:, 1, 1], M[:, 1, 3], M[:, 1, 5] = y, x, z
+    M[:, 2, 2], M[:, 2, 4], M[:, 2, 5] = z, x, y
+    S = strain_sigma ** 2 * np.diag([1.0, 1.0, 1.0, 0.5, 0.5, 0.5])
+    B = M.reshape(3 * m, 6)
+    C = B @ S @ B.T
+    if translation_sigma > 0:
+        C += translation_sigma ** 2 * np.tile(np.eye(3), (m, m))
+    if rotation_sigma > 0:
+        K = np.zeros((3 * m, 3))
+        for i in range(m):   # dtheta x c = -[c]x dtheta
+            cx = np.array([[0, -z[i], y[i]], [z[i], 0, -x[i]], [-y[i], x[i], 0]])
+            K[3 * i:3 * i + 3] = -cx
+        C += rotation_sigma ** 2 * K @ K.T
+    return 0.5 * (C + C.T)

@@ -405,7 +405,8 @@ class Cell:
     def certificates(self) -> dict:
         """Published calibration data (not truth): CMM certificates of the artifacts
         (nest/sphere coordinates in the artifact frame and their pairwise distances, with
-        the k=1 uncertainty of a distance) and of the rig (ICS nests, iGPS receivers)."""
+        the k=1 uncertainty of a distance) and of the rig (ICS nests, iGPS receivers, the
+        scanner's data-sheet error model ``rig.scanner``)."""
         arts = {}
         for a in self.scenario.artifacts:
             pts = {e.id: e.xyz for e in a.elements if e.type in ('nest', 'ceramic_sphere',
@@ -427,6 +428,8 @@ class Cell:
         if self.receivers_ics:
             rig['igps_receivers'] = [{'id': i, 'sensor': s, 'xyz': x}
                                      for (i, s), x in self.receivers_ics.items()]
+        if self.scanner is not None:   # the data sheet's error model, not a draw
+            rig['scanner'] = self.scanner.error_model()
         return _plain({'scenario': self.scenario.name, 'artifacts': arts, 'rig': rig})
 
     def truth(self) -> dict:

@@ -8,12 +8,23 @@ frustum narrows towards the sensor.  A point is kept where its ray's first hit (
 lies within ``|z| <= depth_range_m / 2`` and the incidence angle is below
 ``max_incidence_deg``.
 
-Noise: along the ray with ``sigma = accuracy.vde_m / coverage_k`` (the VDI/VDE figure read
-as 2 sigma), an optional rigid error of each exposure (``accuracy.per_scan_translation_m``,
-``accuracy.per_scan_rotation_deg``, 1 sigma per axis, off by default), plus
-``outlier_fraction`` sparse points spread uniformly in the frustum (RLSHS Fig. 3: "sparse
-spatial discrete points"); the dense background plane of Fig. 3-4
-is a real surface of the scene (the plate the balls sit on) and is hit like any other.
+Error model (docs/sim.md, "Scanner error model"):
+
+* per-point noise along the ray, ``sigma = accuracy.vde_m / coverage_k``: the probing-form
+  dispersion (the VDI/VDE figure read as 2 sigma of a sphere fit's radial residuals);
+* a systematic error of each exposure, the residual of the scanner's intrinsic calibration:
+  a random symmetric strain ``E`` of the scanner frame about its origin, ``p -> (I + E) p``
+  (``accuracy.per_scan_strain``: 1 sigma of ``u^T E u`` for any unit ``u``; isotropic,
+  diagonal sigma ``s``, off-diagonal ``s / sqrt 2``; 0 or absent = off, no draws).  It
+  is what makes a sphere-spacing error: ``SD = L u^T E u``, so its size follows from the
+  data sheet's VDI/VDE 2634-2 figure, read as 2 sigma of SD at the standard's length
+  ``L = 0.3 x`` the diagonal of the measuring volume (:func:`sphere_spacing_length`,
+  :func:`vdi2634_test` measures it);
+* an optional rigid error of each exposure (``accuracy.per_scan_translation_m``,
+  ``accuracy.per_scan_rotation_deg``, 1 sigma per axis, off by default: no spec gives it);
+* ``outlier_fraction`` sparse points spread uniformly in the frustum (RLSHS Fig. 3: "sparse
+  spatial discrete points"); the dense background plane of Fig. 3-4 is a real surface of
+  the scene (the plate the balls sit on) and is hit like any other.
 
 The native Gocator spacing (0.025 mm) gives over 1e6 points per 27 x 45 mm view; the
 default simulated spacing is coarser (``grid_spacing_m`` in the file, 0.1 mm) and
@@ -58,6 +69,9 @@ class Scanner:
         acc = rd.mapping(p, 'accuracy')
         self.sigma = rd.number(acc, 'accuracy.vde_m', positive=True, max=1e-2) / \
             spec.coverage_k
+        # per-exposure strain (1 sigma of u^T E u; 0 = off, no draws)
+        self.strain_sigma = rd.number(acc, 'accuracy.per_scan_strain', default=0.0, min=0.0,
+                                      max=1e-2)
         # optional per-exposure rigid error (1 sigma per axis; 0 = off, no draws)
         self.scan_sigma_t = rd.number(acc, 'accuracy.per_scan_translation_m', default=0.0,
                                       min=0.0, max=1e-3)
@@ -70,6 +84,14 @@ class Scanner:
         self.exposure_s = rd.number(p, 'exposure_s', default=0.2, positive=True)
         mp = max_points if max_points is not None else p.get('max_points')
         self.max_points = None if mp in (None, 0) else int(mp)
+
+    def error_model(self) -> dict:
+        """The published error model (what a calibration may use; no draws): per-point
+        sigma along the ray, per-exposure strain sigma, rigid sigmas (m, rad)."""
+        return {'model': self.model, 'point_sigma_m': float(self.sigma),
+                'per_scan_strain': float(self.strain_sigma),
+                'per_scan_translation_m': float(self.scan_sigma_t),
+                'per_scan_rotation_rad': float(self.scan_sigma_r)}
 
     @property
     def apex(self) -> np.ndarray:
@@ -156,6 +178,9 @@ class Scanner:
             n = self.max_points
         true_s = p_s.copy()
         noisy = p_s + (self.sigma * rng.standard_normal(n))[:, None] * d_s
+        if self.strain_sigma > 0:
+            E = draw_strain(rng, self.strain_sigma)
+            noisy = noisy + noisy @ E.T
         if self.scan_sigma_t > 0 or self.scan_sigma_r > 0:
             from lsmetro_ros.core.se3 import exp_so3
             dR = exp_so3(self.scan_sigma_r * rng.standard_normal(3))
@@ -180,3 +205,77 @@ class Scanner:
             names = np.array([getattr(kept[k], 'name', '') if k >= 0 else '' for k in sidx])
             return cloud, names, true_s
         return cloud
+
+
+def draw_strain(rng: np.random.Generator, sigma: float) -> np.ndarray:
+    """(3, 3) symmetric strain with ``std(u^T E u) = sigma`` for every unit ``u``.
+
+    Diagonal N(0, sigma^2), off-diagonal N(0, sigma^2 / 2) (an isotropic ensemble:
+    ``var(u^T E u) = sigma^2 (sum u_i^2)^2``).  Six draws from ``rng``.
+    """
+    A = sigma * rng.standard_normal((3, 3))
+    return 0.5 * (A + A.T)
+
+
+def sphere_spacing_length(scanner: Scanner) -> float:
+    """VDI/VDE 2634-2 sphere-spacing length: 0.3 x the diagonal of the measuring volume
+    (field of view at mid-depth x depth range), m."""
+    return 0.3 * float(np.linalg.norm([scanner.fov[0], scanner.fov[1], scanner.depth_range]))
+
+
+def vdi2634_test(scanner: Scanner, rng: np.random.Generator, *, n_placements: int = 40,
+                 ball_diameter_m: float | None = None) -> dict:
+    """A VDI/VDE 2634-2 style acceptance test of the scanner alone (simulated).
+
+    A dumbbell of two balls at the standard's spacing (:func:`sphere_spacing_length`) is
+    placed ``n_placements`` times at random positions and directions inside the field of
+    view and measured in one exposure each; every ball is fitted with a free radius
+    (geometric least squares on its own points, no outliers).  Returns the spacing errors
+    ``SD`` (m, measured minus true distance), the probing size errors ``PS`` (fitted minus
+    true diameter) and the probing form dispersion (RMS radial residual) per ball, and the
+    2-sigma values ``SD_2sigma`` (2 x RMS), ``PS_2sigma``, ``PF_2sigma``.  The
+    scanner's outlier fraction is set to 0 for the test (the standard's filtering).
+    """
+    from lsmetro_ros.core.sphere_fit import fit_sphere
+    from lsmetro_ros.sim.scene import Sphere
+
+    L = sphere_spacing_length(scanner)
+    # the standard's ball: 0.1-0.2 x the volume diagonal (0.125: 12.7 mm for the Gocator 3)
+    d = ball_diameter_m or 0.125 * L / 0.3
+    r = d / 2
+    sd, ps, pf = [], [], []
+    T = np.eye(4)   # the scanner at the world origin: world = scanner frame
+    for _ in range(n_placements):
+        for _try in range(5000):
+            # a direction within 20 deg of the field of view's plane (both balls seen)
+            az, el = rng.uniform(0, 2 * np.pi), np.deg2rad(rng.uniform(-20, 20))
+            u = np.array([np.cos(az) * np.cos(el), np.sin(az) * np.cos(el), np.sin(el)])
+            mid = np.array([rng.uniform(-0.15, 0.15) * scanner.fov[0],
+                            rng.uniform(-0.15, 0.15) * scanner.fov[1],
+                            rng.uniform(-0.25, 0.25) * scanner.depth_range])
+            c = [mid - 0.5 * L * u, mid + 0.5 * L * u]
+            # whole balls inside the frustum (their sides and tops)
+            probe = np.concatenate([ci + r * np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0],
+                                                       [0, -1, 0], [0, 0, 1]]) for ci in c])
+            if scanner.in_frustum(probe).all():
+                break
+        else:
+            raise RuntimeError('vdi2634_test: no placement of the dumbbell fits the view')
+        balls = [Sphere(c[0], r, name='a'), Sphere(c[1], r, name='b')]
+        saved = scanner.outlier_fraction
+        scanner.outlier_fraction = 0.0
+        try:
+            cloud, names, _ = scanner.scan(T, balls, rng, with_truth=True)
+        finally:
+            scanner.outlier_fraction = saved
+        pts = np.stack([cloud['x'], cloud['y'], cloud['z']], 1).astype(np.float64)
+        fits = [fit_sphere(pts[names == nm]) for nm in ('a', 'b')]
+        sd.append(np.linalg.norm(fits[0].centre - fits[1].centre) - L)
+        for f in fits:
+            ps.append(2 * (f.radius - r))
+            pf.append(f.rms)
+    sd, ps, pf = np.array(sd), np.array(ps), np.array(pf)
+    return {'length_m': L, 'ball_diameter_m': d, 'SD': sd, 'PS': ps, 'PF': pf,
+            'SD_2sigma': 2 * float(np.sqrt(np.mean(sd ** 2))),
+            'PS_2sigma': 2 * float(np.sqrt(np.mean(ps ** 2))),
+            'PF_2sigma': 2 * float(np.sqrt(np.mean(pf ** 2)))}
