@@ -69,20 +69,19 @@ def _canonical(topic, msgtype, payload):
     raise AssertionError(msgtype)
 
 
-HEADERLESS = ('/scanner/info', '/robot/moving')   # std_msgs: bag time = receive time
+HEADERLESS = ('/scanner/info', '/robot/moving')   # std_msgs: no header
 
 
 def _measured(bag_dir, *, with_time=True):
-    """topic -> [(stamp, canonical values)] of every measurement topic of a bag, sorted; for
-    the headerless topics the values in publication order (their bag time is the receive
-    time, which DDS timing moves by a tick or so)."""
+    """topic -> [(bag time, canonical values)] of every measurement topic of a bag, sorted
+    (the headerless topics too: simulate gives the recorder their publication times)."""
     out = {}
     for t_ns, topic, payload in B.read_payloads(bag_dir):
         if topic in ('/clock', '/diagnostics'):
             continue
         row = (t_ns, _canonical(topic, M.TOPIC_TYPES.get(topic, M.POSE_COV), payload))
         out.setdefault(topic, []).append(row)
-    return {k: ([r[1] for r in v] if k in HEADERLESS else sorted(v)) for k, v in out.items()}
+    return {k: sorted(v) for k, v in out.items()}
 
 
 def test_simulate_bag_has_every_event_and_the_truth_files(bag_dir, cell):
@@ -113,18 +112,16 @@ def test_simulate_values_equal_the_cell_events(bag_dir, cell):
     for e in _expected_events(cell):
         msgtype = M.infer_msgtype(e.topic, e.payload)
         want.setdefault(e.topic, []).append((e.t_ns, _canonical(e.topic, msgtype, e.payload)))
-    want = {k: ([r[1] for r in v] if k in HEADERLESS else sorted(v)) for k, v in want.items()}
+    want = {k: sorted(v) for k, v in want.items()}
     got = _measured(bag_dir)
     assert set(got) == set(want)
     for topic, rows in want.items():
         assert got[topic] == rows, topic
-    # read_payloads gives /scanner/info its stamp_ns; its bag time (receive time) is near
-    stamps = [t for t, _, _ in B.read_payloads(bag_dir, topics=['/scanner/info'])]
-    assert stamps == [e.t_ns for e in _expected_events(cell) if e.topic == '/scanner/info']
-    stamps = [t for _, topic, t, _ in B.read_raw(bag_dir, topics=['/scanner/info'])]
-    events = [e.t_ns for e in _expected_events(cell) if e.topic == '/scanner/info']
-    assert len(stamps) == len(events)
-    assert all(-2e9 <= t - e <= 20e9 for t, e in zip(sorted(stamps), events, strict=True))
+    # the headerless topics' bag times are their publication times, exactly (not the
+    # receive time, which lagged by seconds of sim time on a loaded machine)
+    for topic in HEADERLESS:
+        stamps = [t for _, _, t, _ in B.read_raw(bag_dir, topics=[topic])]
+        assert stamps == [e.t_ns for e in _expected_events(cell) if e.topic == topic], topic
 
 
 def test_simulate_same_seed_same_values(bag_dir, tmp_path):

@@ -218,6 +218,20 @@ def _run_graph(cell, out: Path, *, scenario, seed, rate, end_time, max_points, g
             output=str(out), topics=sorted(set(expected) | {'/diagnostics'}),
             use_sim_time=True, timestamp='header'))
         nodes.append(recorder)
+        # headerless topics get their publication time in the bag, not the receive time
+        # (which lags by the executor's backlog: a /robot/moving change recorded a second
+        # late at 50x would shift the settled intervals the calibration and SSE rely on)
+        from lsmetro_ros.io.bag import typestore
+        from lsmetro_ros.nodes.recorder import _starts_with_stamp
+
+        ts = typestore()
+        for node in instruments:
+            plans: dict[str, list[int]] = {}
+            for t_ns, topic, _ in node.events:
+                plans.setdefault(topic, []).append(int(t_ns))
+            for topic, stamps in plans.items():
+                if not _starts_with_stamp(ts, node.msgtypes[topic]):
+                    recorder.plan_stamps(topic, stamps)
         executor = _executor(context)
         for n in nodes:
             executor.add_node(n)

@@ -13,7 +13,11 @@ Parameters (config/params/recorder.yaml):
 * ``exclude`` (str[], ``['/rosout', '/parameter_events']``): topics never recorded.
 * ``timestamp`` (str, ``'header'``): bag timestamp of a message: ``'header'`` uses its
   ``header.stamp`` (``/clock``: its clock value), falling back to the receive time for
-  headerless types; ``'receive'`` always uses the receive time (node clock, sim time).
+  headerless types (``/robot/moving``, ``/scanner/info``); ``'receive'`` always uses the
+  receive time (node clock, sim time).  The receive time lags the publication by whatever
+  the executor has queued; ``lsmetro simulate``, which knows every publication time from
+  the event plan, gives them to the recorder (:meth:`RecorderNode.plan_stamps`), so its
+  bags hold the publication time for headerless topics too.
 * ``compression`` (str, ``'zstd'``): MCAP chunk compression, ``'zstd'`` or ``'none'``.
 * ``depth`` (int, 1000): subscription queue depth.
 * ``discovery_period`` (float, 0.5 s wall): how often new topics are looked for.
@@ -24,6 +28,7 @@ Parameters (config/params/recorder.yaml):
 from __future__ import annotations
 
 import struct
+from collections import deque
 
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -64,6 +69,9 @@ class RecorderNode(Node):
         self.output = self.writer.path
         self._subs: dict[str, object] = {}
         self._stamped: dict[str, bool] = {}
+        #: per headerless topic, the stamps its messages were published for, in order
+        #: (:meth:`plan_stamps`; ``lsmetro simulate`` knows them from the event plan)
+        self._planned: dict[str, deque] = {}
         self.diag = C.Diagnostics(self, 'recorder')
         self.diag.values['output'] = str(self.output)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -121,11 +129,20 @@ class RecorderNode(Node):
                 fmt = '<iI' if data[1] == 1 else '>iI'   # CDR_LE / CDR_BE encapsulation
                 sec, nsec = struct.unpack_from(fmt, data, 4)
                 t_ns = sec * _NS + nsec
+            elif self._planned.get(topic):
+                t_ns = self._planned[topic].popleft()
             else:
                 t_ns = self.get_clock().now().nanoseconds
             self.writer.write_raw(topic, t_ns, data)
 
         return cb
+
+    def plan_stamps(self, topic: str, stamps) -> None:
+        """Give the bag time of each coming message of a headerless ``topic`` (its
+        publication time, in order; reliable DDS keeps one writer's order): instead of the
+        receive time, which lags the publication by the executor's backlog.  Messages past
+        the plan fall back to the receive time."""
+        self._planned[topic] = deque(int(t) for t in stamps)
 
     @property
     def lost(self) -> dict[str, int]:
