@@ -1,0 +1,44 @@
+format: lsmetro-field
+version: 1
+world_frame: world
+datum: station1
+method: truth
+covariance_order: x y z rx ry rz (REP 103), parent-frame perturbation, m and rad
+stations:
+  tracker_1:
+    T_world_tracker_1:
+    - [1.0, 0.0, 0.0, 0.0]
+    - [0.0, 1.0, 0.0, 0.0]
+    - [0.0, 0.0, 1.0, 0.0]
+    - [0.0, 0.0, 0.0, 1.0]
+    covariance:
+    - [1.0e-18, 0.0, 0.0, 0.0, 0.0, 0.0]
+    - [0.0, 1.0e-18, 0.0, 0.0, 0.0, 0.0]
+    - [0.0, 0.0, 1.0e-18, 0.0, 0.0, 0.0]
+    - [0.0, 0.0, 0.0, 1.0e-18, 0.0, 0.0]
+    - [0.0, 0.0, 0.0, 0.0, 1.0e-18, 0.0]
+    - [0.0, 0.0, 0.0, 0.0, 0.0, 1.0e-18]
+  igps:
+    T_world_igps:
+    - [0.9659258115771769, 0.258818970486798, -0.00025893073710459485, -3.1]
+    - [-0.2588190411604813, 0.96592578320966, -0.00029199927107093, -4.4]
+    - [0.0001745329243133368, 0.00034906583799351997, 0.9999999238456468, -1.5]
+    - [0.0, 0.0, 0.0, 1.0]
+    covariance:
+    - [1.0e-18, 0.0, 0.0, 0.0, 0.0, 0.0]
+    - [0.0, 1.0e-18, 0.0, 0.0, 0.0, 0.0]
+    - [0.0, 0.0, 1.0e-18, 0.0, 0.0, 0.0]
+    - [0.0, 0.0, 0.0, 1.0e-18, 0.0, 0.0]
+    - [0.0, 0.0, 0.0, 0.0, 1.0e-18, 0.0]
+    - [0.0, 0.0, 0.0, 0.0, 0.0, 1.0e-18]
+gcps: []
+variance_factor: null
+residuals: {}
+provenance:
+  method: truth
+  software: lsmetro_ros 0.1.0
+  time_utc: '2026-12-14T22:25:06+00:00'
+  inputs: {}
+  scenario: igps-inspection
+  seed: 0
+  bag_mcap_sha256: {igps-inspection.mcap: 1ef40bfb6a2ac17bea69848cb90f241eda7a2d1db402ca3f360eb082da7985ca}
