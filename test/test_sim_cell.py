@@ -190,3 +190,15 @@ def test_truth_is_plain_yaml_for_every_builtin():
         assert back['scenario'] == name and back['frames']['T_world_tracker_1'] == \
             np.eye(4).tolist()
         yaml.safe_dump(cell.certificates())
+
+
+def test_setup_plan_is_the_design_without_the_cmm_errors():
+    from lsmetro_ros.sim.cell import Cell
+
+    cell = Cell('rlshs-sse', seed=2)
+    plan = cell.setup_plan()
+    assert plan and all(cell.targets[i]['type'] == 'ceramic_sphere' for i in plan)
+    d = np.array([np.linalg.norm(plan[i] - cell.targets[i]['xyz']) for i in plan])
+    assert 0 < d.max() < 2e-5           # the certificate's micrometres, nothing more
+    other = Cell('rlshs-sse', seed=3).setup_plan()   # the plan does not depend on the seed
+    assert all(np.array_equal(plan[i], other[i]) for i in plan)

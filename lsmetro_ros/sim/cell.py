@@ -184,6 +184,14 @@ class Cell:
         self.duration_ns = int(t + s_to_ns(1.0))
         self._cache: dict[str, list[Event]] = {}
 
+    def setup_plan(self, types=('ceramic_sphere', 'tooling_ball')) -> dict[int, np.ndarray]:
+        """``{id: (3,) m}``: where the set-up plan puts each target of ``types`` (the
+        scenario's artifact pose times the design coordinates): what an operator knows
+        before measuring, without the CMM errors or any other truth.  The verifications
+        label their fitted spheres by these positions."""
+        return {i: r['nominal_xyz'].copy() for i, r in self.targets.items()
+                if r['type'] in types}
+
     # ------------------------------------------------------------------ scene
     def _add_element(self, a, e, local):
         T = a.T_world_artifact
@@ -191,6 +199,7 @@ class Cell:
         c = transform_points(T, np.asarray(local)[None])[0]
         nrm = None if e.normal is None else R @ e.normal
         rec = {'id': e.id, 'type': e.type, 'artifact': a.name, 'kind': a.kind, 'xyz': c,
+               'nominal_xyz': transform_points(T, np.asarray(e.xyz, float)[None])[0],
                'radius': e.radius, 'scan_ball': e.scan_ball, 'igps_receiver': e.igps_receiver}
         if nrm is not None:
             rec['normal'] = nrm

@@ -88,7 +88,8 @@ def sse_test(*, bag=None, scenario: str | None = 'rlshs-sse', seed: int = 1,
                             sigma=sc['scanner_sigma'], plate=True, progress=progress)
     o = sse.sse_from_events(events, cell.certificates(), T_world_station=cm.station_poses(fld),
                             T_ics_scanner=cal.T_ics_scanner, cov_ics_scanner=cal.covariance,
-                            reference=truth, pairs=sc['pairs'], mpe_limit_m=sc['mpe_limit_m'],
+                            reference=cell.setup_plan(), pairs=sc['pairs'],
+                            mpe_limit_m=sc['mpe_limit_m'],
                             pose_mode=pose_mode, nominal_radius=sc['nominal_radius'],
                             scanner_sigma=sc['scanner_sigma'], truth=truth,
                             gate_m=sc['gate_m'], fits=fits, plate_aid=pa, progress=progress)

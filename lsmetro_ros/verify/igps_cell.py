@@ -80,7 +80,8 @@ def sse_test(*, bag, field_file=None, calib_file=None, config: str = 'igps-cell'
              if r['type'] in ('ceramic_sphere', 'tooling_ball')}
     o = sse.sse_from_events(events, cell.certificates(), T_world_station=cm.station_poses(fld),
                             T_ics_scanner=cal.T_ics_scanner, cov_ics_scanner=cal.covariance,
-                            reference=truth, pairs=sc['pairs'], mpe_limit_m=sc['mpe_limit_m'],
+                            reference=cell.setup_plan(), pairs=sc['pairs'],
+                            mpe_limit_m=sc['mpe_limit_m'],
                             pose_mode='dwell', nominal_radius=sc['nominal_radius'],
                             scanner_sigma=sc['scanner_sigma'], truth=truth,
                             gate_m=sc['gate_m'], pose_topic='/igps/sensor_pose',

@@ -95,7 +95,7 @@ def run_sse_cell(seed: int, cfg: dict, *, extrinsics: dict, scenario=None,
     for label, (Tws, T_is, C_is, mode, plate) in extrinsics.items():
         out[label] = sse_mod.sse_from_events(
             events, cert, T_world_station=Tws, T_ics_scanner=T_is, cov_ics_scanner=C_is,
-            reference=truth, pairs=sc['pairs'], mpe_limit_m=sc['mpe_limit_m'],
+            reference=cell.setup_plan(), pairs=sc['pairs'], mpe_limit_m=sc['mpe_limit_m'],
             pose_mode=mode, nominal_radius=sc['nominal_radius'], fits=fits, truth=truth,
             calibration_sigma_m=cert['artifacts'][next(iter(cert['artifacts']))][
                 'distance_sigma_m'], gate_m=sc['gate_m'], plate_aid=plate)
