@@ -93,3 +93,37 @@ def test_wrong_method_and_certificates(igps_run):
         calibrate_igps(data, 'rlshs-mnct')
     with pytest.raises(InputError, match='sphere_board'):
         igps_data_from_events([], {'artifacts': {}})
+
+
+def test_centre_covariance_carries_the_scanner_strain(igps_run):
+    """With the data sheet's per-exposure strain (rig.scanner.per_scan_strain) each centre's
+    covariance grows by (s^2 / 2)(|c|^2 I + c c^T); without it, only the fit's is left."""
+    import copy
+
+    from lsmetro_ros.sim.cell import Cell
+
+    cell = Cell('igps-cal', seed=2, max_points=15000)
+    ev, cert = cell.events(), cell.certificates()
+    s = 3.0e-4
+    c0, c1 = copy.deepcopy(cert), copy.deepcopy(cert)
+    c0.setdefault('rig', {})['scanner'] = {'per_scan_strain': 0.0}
+    c1.setdefault('rig', {})['scanner'] = {'per_scan_strain': s}
+    d0, d1 = igps_data_from_events(ev, c0), igps_data_from_events(ev, c1)
+    # the sphere farthest from the scanner frame's origin (the middle of its volume)
+    j, i = max(((j, i) for j, d in enumerate(d0.dwells) for i in d.spheres),
+               key=lambda k: np.linalg.norm(d0.dwells[k[0]].spheres[k[1]][0]))
+    c, C0 = d0.dwells[j].spheres[i]
+    C1 = d1.dwells[j].spheres[i][1]
+    assert np.linalg.norm(c) > 0.02
+    expect = 0.5 * s ** 2 * (c @ c * np.eye(3) + np.outer(c, c))
+    assert np.allclose(C1 - C0, expect, rtol=1e-9, atol=1e-20)
+    assert np.trace(C1) > 10 * np.trace(C0)
+
+
+def test_probe_covariance_carries_the_alignment_misfit(igps_run):
+    """The probed centre in the igps frame carries the iGPS static error the monument
+    alignment's misfit shows (a constant part, iGPS Table 1), not only the white scatter."""
+    data, _ = igps_run
+    s2 = data.T_igps_tracker[2]
+    assert (20e-6) ** 2 < s2 < (80e-6) ** 2          # Table 1 level per axis
+    assert np.trace(data.probe_igps[1]) > 3 * s2

@@ -984,6 +984,15 @@ def igps_data_from_events(events, certificates: dict, *, smr_radius: float = 0.0
     if len(rec_nom) < 3:
         raise InputError('certificates', 'rig.igps_receivers with >= 3 receivers', len(rec_nom))
     interval = _interval_finder(_settled_intervals(events))
+    # the scanner's per-exposure strain (data sheet error model, rig.scanner): a centre c in
+    # the scanner frame moves by E c, cov (s^2 / 2)(|c|^2 I + c c^T) for the isotropic strain
+    # ensemble of sim/scanner.draw_strain (the correlation between the spheres of one scan
+    # is left out: block-diagonal)
+    strain = float((rig.get('scanner') or {}).get('per_scan_strain', 0.0) or 0.0)
+
+    def centre_cov(f):
+        c = np.asarray(f.centre, float)
+        return f.cov_centre + 0.5 * strain ** 2 * (c @ c * np.eye(3) + np.outer(c, c))
 
     rec: dict = {}
     epochs: dict = {}
@@ -1061,13 +1070,13 @@ def igps_data_from_events(events, certificates: dict, *, smr_radius: float = 0.0
             if len(fits) >= 3:
                 try:
                     ids = match_to_nominal(C, nominal)[0][0]
-                    spheres = {int(i): (f.centre, f.cov_centre)
+                    spheres = {int(i): (f.centre, centre_cov(f))
                                for i, f in zip(ids, fits, strict=True)}
                 except DegenerateError:
                     spheres = {}
             if not spheres and probe_id is not None:
                 j = int(np.argmin(np.hypot(C[:, 0], C[:, 1])))
-                spheres = {probe_id: (fits[j].centre, fits[j].cov_centre)}
+                spheres = {probe_id: (fits[j].centre, centre_cov(fits[j]))}
             if spheres:
                 # the iGPS epoch nearest the scan: what the unit uses in operation
                 te = min(epochs[n], key=lambda x: abs(x - t))

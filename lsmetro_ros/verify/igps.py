@@ -7,7 +7,11 @@ Experiment I on ``igps-cal`` (per seed):
   the time-averaged monument positions - paper's method: unweighted best fit (Umeyama);
   lsmetro: covariance-weighted rigid registration (errors in both, core/registration.py).
   The alignment error of a measurement is ``|T_tracker_igps p_igps - p_tracker|`` for a
-  single-epoch iGPS measurement (10 epochs per monument), as Table 1's 3D column.
+  single-epoch iGPS measurement (10 epochs per monument), as Table 1's 3D column.  The
+  paper's Table 1 is of static measurements at 10 other positions; the instrument model
+  (config/instruments/igps-7d.yaml) is set so that static measurements at check points
+  match it (test/test_sim_igps.py); these single epochs at the fitted monuments add the
+  white part and lose the part the fit absorbs.
 * **Table 2 (calibration error, eq. 13)**: as §5.1 does it, on a verification run after the
   calibration (the board "at several different positions in the measurement space"): the
   seed's ``igps-exp2`` run (the same iGPS installation, the board at 5.5 m and 12.6 m, every
@@ -199,6 +203,14 @@ def unit_observations(events, *, radius: float, pose_mode: str = 'nearest',
     """What the integrated unit measures, before any calibration is applied:
     ``[(viewpoint, T_igps_ics (4, 4), centre in the scanner frame (3,) m), ...]`` for every
     sphere of every scan (the sphere fits are the costly part: done once per run)."""
+    return unit_observations_modes(events, radius=radius, pose_modes=(pose_mode,),
+                                   sigma=sigma, max_gap_ns=max_gap_ns)[pose_mode]
+
+
+def unit_observations_modes(events, *, radius: float, pose_modes=('nearest', 'dwell'),
+                            sigma: float | None = 1.0e-5, max_gap_ns: int = 200_000_000
+                            ) -> dict[str, list]:
+    """:func:`unit_observations` for several pose modes from one pass of sphere fits."""
     from lsmetro_ros.core.sphere_fit import fit_spheres
     from lsmetro_ros.verify import centres as ce
 
@@ -206,12 +218,12 @@ def unit_observations(events, *, radius: float, pose_mode: str = 'nearest',
     rest = ce._rest_intervals(evs)
     poses = [(t, p) for t, topic, p in evs if topic == '/igps/sensor_pose']
     info = {p['scan_id']: p for t, topic, p in evs if topic == '/scanner/info'}
-    out = []
+    out: dict[str, list] = {m: [] for m in pose_modes}
     for t, topic, p in evs:
         if topic != '/scanner/points':
             continue
-        T_ig = _sensor_pose_at(events, poses, t, pose_mode, max_gap_ns, rest)
-        if T_ig is None:
+        T_ig = {m: _sensor_pose_at(events, poses, t, m, max_gap_ns, rest) for m in pose_modes}
+        if any(T is None for T in T_ig.values()):
             continue
         c = p['cloud']
         xyz = np.stack([c['x'], c['y'], c['z']], axis=1).astype(np.float64)
@@ -220,7 +232,8 @@ def unit_observations(events, *, radius: float, pose_mode: str = 'nearest',
         except DegenerateError:
             continue
         vp = str(info.get(p.get('scan_id'), {}).get('viewpoint', ''))
-        out.extend((vp, T_ig, f.centre) for f in fits)
+        for m in pose_modes:
+            out[m].extend((vp, T_ig[m], f.centre) for f in fits)
     return out
 
 
@@ -380,7 +393,7 @@ def verification_run(c2, cals: dict, *, epochs_per_point: int = 10) -> dict[str,
     al2 = alignment(ev2, epochs_per_point=epochs_per_point)
     T_true2 = c2.true_calibration().T_ics_scanner
     lt = probed_centres(c2, ev2)
-    obs = {m: unit_observations(ev2, radius=0.0127, pose_mode=m) for m in ('nearest', 'dwell')}
+    obs = unit_observations_modes(ev2, radius=0.0127, pose_modes=('nearest', 'dwell'))
     out: dict[str, Any] = {'alignment_verification': al2}
     for mode, lab in (('nearest', 'paper'), ('dwell', 'lsmetro')):
         kw = dict(T_tracker_igps=al2[lab]['T_tracker_igps'], T_ics_scanner=T_true2,
