@@ -14,17 +14,51 @@ def test_chen_lengths_and_budget_computed():
     assert b.paper_value == 0.0963 and 0.09 < b.paper_method < 0.2 and b.lsmetro > 0.09
     ad = rows['Length AD (487.4985 mm) mean |error|, combined']
     assert ad.paper_method > 0 and ad.lsmetro > 0 and ad.crlb > 0
+    assert rows['Length AD (487.4985 mm) mean |error|, scanner only'].paper_method > 0
     assert rows['Length AF (2211.4268 mm) mean |error|, combined'].note.startswith(
         'not available:')
-    assert rows['Ring gauge 500.125 mm error, combined (Chen §4, Fig. 12)'].note.startswith(
-        'not available:')
+    assert rows[f'{chen.RING_METRIC}, combined'].note.startswith('not available:')
     r3 = chen.run_seed(1, cfg, quick=True, noise_scale=4.0, fits=r1['fits'])
     # the tracker noise enters the combined method only (through the reference nests)
-    assert r3['delta_T']['lsmetro'] > 1.5 * r1['delta_T']['lsmetro']
+    assert r3['delta_T']['lsmetro'] > r1['delta_T']['lsmetro']
     assert r3['scanner_only'] == r1['scanner_only']
-    # seed 2's tracker survey (its scans replaced by seed 1's to keep the test fast)
+    # ... and dominates it when the self-positioning drift is switched (nearly) off
+    q1, q4 = (chen.run_seed(1, cfg, quick=True, noise_scale=k, selfpos_scale=1e-3,
+                            fits=r1['fits']) for k in (1.0, 4.0))
+    assert q4['delta_T']['lsmetro'] > 2.5 * q1['delta_T']['lsmetro']
+    # the RRT noise of the self-positioning moves the scanner-only lengths (4x: ~4x the drift)
+    r4 = chen.run_seed(1, cfg, quick=True, selfpos_scale=4.0, fits=r1['fits'])
+    e1, e4 = ([abs(r['scanner_only'][n] - r['true'][n]) for n in r1['true'] if n in
+               r['scanner_only']] for r in (r1, r4))
+    assert np.mean(e4) > 2.0 * np.mean(e1)
+    # seed 2's tracker survey and self-positioning (its scans replaced by seed 1's: fast)
     r2 = chen.run_seed(2, cfg, quick=True, fits=r1['fits'])
     assert r2['lsmetro']['AD'] != r1['lsmetro']['AD']
+    assert r2['scanner_only']['AD'] != r1['scanner_only']['AD']
+
+
+def test_chen_ring_gauge_rows_computed(tmp_path):
+    cfg = cm.load_config('chen')
+    g1 = chen.ring_seed(1, cfg, quick=True)
+    d0 = g1['true_diameter']
+    for m in ('scanner_only', 'chen', 'lsmetro'):
+        assert abs(g1[m]['diameter'] - d0) < 1e-4 and g1[m]['n'] > 1000
+    rows = {r.metric: r for r in chen.ring_rows([g1])}
+    so, co = rows[f'{chen.RING_METRIC}, scanner only'], rows[f'{chen.RING_METRIC}, combined']
+    assert so.paper_method > 0 and co.paper_method > 0 and co.lsmetro > 0
+    g2 = chen.ring_seed(2, cfg, quick=True, cache=g1['cache'])
+    assert g2['lsmetro']['diameter'] != g1['lsmetro']['diameter']
+    g4 = chen.ring_seed(1, cfg, quick=True, selfpos_scale=4.0, cache=g1['cache'])
+    assert g4['scanner_only']['diameter'] != g1['scanner_only']['diameter']
+    assert g4['lsmetro']['diameter'] != g1['lsmetro']['diameter']   # within-station chains
+    # a ring 0.5 mm smaller (the nominal kept for the crop): the fit follows the geometry
+    src = (cm.CONFIG_DIR.parent / 'scenarios' / 'chen-ring.yaml').read_text()
+    assert 'diameter_m: 0.500125' in src
+    (tmp_path / 'ring.yaml').write_text(src.replace('diameter_m: 0.500125',
+                                                    'diameter_m: 0.499625'))
+    gs = chen.ring_seed(1, cfg, quick=True, scenario=str(tmp_path / 'ring.yaml'))
+    for m in ('scanner_only', 'lsmetro'):
+        assert abs(gs[m]['diameter'] - (g1[m]['diameter'] - 0.5e-3)) < 3e-5
 
 
 def test_igps_alignment_rows_computed_and_seed_dependent():

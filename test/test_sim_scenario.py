@@ -8,8 +8,8 @@ import yaml
 from lsmetro_ros.errors import FileFormatError
 from lsmetro_ros.sim.scenario import config_dir, list_scenarios, load_scenario
 
-BUILTINS = ['chen-lengths', 'igps-cal', 'igps-field', 'igps-inspection', 'igps-sse',
-            'rlshs-field', 'rlshs-inspection', 'rlshs-mnct', 'rlshs-sse']
+BUILTINS = ['chen-lengths', 'chen-ring', 'igps-cal', 'igps-field', 'igps-inspection',
+            'igps-sse', 'rlshs-field', 'rlshs-inspection', 'rlshs-mnct', 'rlshs-sse']
 
 
 def test_builtins_listed_and_load():

@@ -101,3 +101,11 @@ plan:
       carrier: handheld
       viewpoints:
         - {look_at: {artifact: references, xyz: [2.2, 0.0, 0.0]}, frame: artifact, direction: [0, 0, 1], up: [1, 0, 0], offset_m: 0.025}
+options:
+  rrt:                        # RRTs pasted on the wall for the MAXscan's self-positioning (Chen Fig. 4b)
+    artifact: references
+    grid: {x: [-0.15, 2.45], y: [-0.35, 0.35], spacing_m: 0.05}
+  sweep:                      # the camera footprint's path along the wall (artifact frame)
+    artifact: references
+    line: {x: [-0.05, 2.30], y: 0.0}
+    station_half_width_m: 0.35   # one station scanned on its own: its 0.7 m wide view

@@ -12,3 +12,9 @@ lengths:
   adm_per_m_um: 1.1
   grid_spacing_m: 1.5e-3
   grid_spacing_m_quick: 1.5e-3
+ring:
+  scenario: chen-ring
+  mpe_limit_mm: 0.1           # pass: the combined-method diameter error within this
+  crop_mm: 3.0                # bore points within 3 mm of the nominal bore
+  grid_spacing_m: 1.5e-3
+  grid_spacing_m_quick: 2.0e-3
