@@ -30,10 +30,12 @@ alignment; scenarios ``igps-field``, ``igps-cal``, ``igps-inspection``, ``igps-s
    across the volume, ``igps-sse``, criterion in ``config/verify/igps-cell.yaml``), the
    alignment and calibration numbers, the key features against truth, the report.
 
-The iGPS steps run at most 10x real time (``--rate`` above is capped): ``/robot/moving``
-carries no stamp, so a bag holds its receive time, and at 50x the recorder received it
-seconds of sim time late (dwells merged, a calibration 100 mm off).  ``--quick`` simulates
-each iGPS step's plan only up to a cut-off (fewer scans; the test's reduced form).
+The iGPS calibration run is simulated at 10x real time at most (``--rate`` is capped for
+it): ``/robot/moving`` carries no stamp, so a bag holds its receive time, and at 50x the
+recorder received it seconds of sim time late (dwells merged by the calibration's settled
+intervals, a calibration 100 mm off).  The SSE does not read ``/robot/moving``.
+``--quick`` simulates each iGPS step's plan only up to a cut-off (fewer scans; the test's
+reduced form).
 
 ``OUT`` keeps everything the job made: ``field.yaml``, ``calibration.yaml`` and their
 reports, ``bags/`` (survey, calibration run, raw and globalized inspection, SSE run),
@@ -66,12 +68,13 @@ CELLS = {
               'inspection': 'rlshs-inspection', 'sse': 'rlshs-sse',
               'sphere_radius_m': 0.0127, 'calibration_method': 'lsmetro'},
     # the iGPS as pose reference: 10 Hz i5IS sensor poses (gap 0.1 s; 0.3 s tolerates two
-    # lost epochs), sim rate capped (see the module docstring), --quick cut-offs (sim s)
+    # lost epochs), the calibration run's sim rate capped (see the module docstring),
+    # --quick cut-offs (sim s)
     'igps': {'kind': 'igps', 'field': 'igps-field', 'calibration': 'igps-cal',
              'inspection': 'igps-inspection', 'sse': 'igps-sse',
              'sphere_radius_m': 0.0127, 'calibration_method': 'lsmetro',
              'pose_topic': '/igps/sensor_pose', 'station': 'igps', 'max_pose_gap_s': 0.3,
-             'max_rate': 10.0, 'verify_config': 'igps-cell',
+             'max_rate': {'calibration': 10.0}, 'verify_config': 'igps-cell',
              # --quick: sphere 1 from 8 postures (no board views), the first LMA and two
              # balls, the first two tool placements
              'quick_end_s': {'calibration': 145.0, 'inspection': 103.0, 'sse': 123.0}},
@@ -98,7 +101,7 @@ def register(sub) -> None:
     p.add_argument('--seed', type=int, default=0, help='simulation seed (default 0)')
     p.add_argument('--rate', type=float, default=50.0,
                    help='sim seconds per wall second of the live steps (default 50; the igps '
-                        'cell caps it at 10)')
+                        'cell caps its calibration run at 10)')
     p.add_argument('--quick', action='store_true',
                    help='igps cell only: each step\'s plan simulated up to a cut-off (fewer '
                         'scans)')
@@ -212,13 +215,15 @@ def run_igps_demo(out, spec: dict, *, cell: str, seed: int, rate: float,
     log = _Log()
     timings: dict[str, float] = {}
     s = str(seed)
-    rate = min(float(rate), float(spec['max_rate']))
+    rates = {step: min(float(rate), float(cap)) for step, cap in spec['max_rate'].items()}
     cut = spec['quick_end_s'] if quick else {}
-    log(f'iGPS cell at {rate:g}x real time{" (quick: plans cut short)" if quick else ""}')
+    capped = ', '.join(f'{k} {v:g}x' for k, v in rates.items())
+    log(f'iGPS cell at {rate:g}x real time ({capped})'
+        f'{"; quick: plans cut short" if quick else ""}')
 
     def sim(step, scenario, bag):
         argv = ['simulate', scenario, '--out', str(_fresh(bag)), '--seed', s, '--rate',
-                str(rate), '--force', '--quiet']
+                str(rates.get(step, rate)), '--force', '--quiet']
         if cut.get(step):
             argv += ['--end-time', str(cut[step])]
         _cli(argv, f'{step} (simulate)')
@@ -257,7 +262,8 @@ def run_igps_demo(out, spec: dict, *, cell: str, seed: int, rate: float,
     verification = verify_igps(out, spec, live, log=log)
     timings['verification_s'] = time.monotonic() - t
 
-    summary = {'cell': cell, 'seed': seed, 'out': str(out), 'rate': rate, 'quick': quick,
+    summary = {'cell': cell, 'seed': seed, 'out': str(out), 'rate': rate,
+               'rates': rates, 'quick': quick,
                'timings_s': timings, 'total_s': time.monotonic() - log.t0, 'inspection': live,
                **verification}
     write_json_atomic(out / 'summary.json', summary)
