@@ -251,3 +251,33 @@ def test_exposure_covariance_matches_the_draws():
     assert np.abs(emp - C).max() < 0.05 * scale.max()
     with pytest.raises(Exception, match='strain_sigma'):
         exposure_covariance(c, strain_sigma=-1.0)
+
+
+def test_plane_exposure_covariance_matches_the_draws():
+    """Monte Carlo check of core.sphere_fit.plane_exposure_covariance: a plane of points
+    strained by sim's draws, refitted; tilt and offset at the plate point against it."""
+    from lsmetro_ros.core.sphere_fit import plane_exposure_covariance
+    from lsmetro_ros.sim.scanner import draw_strain
+
+    rng = np.random.default_rng(7)
+    n = np.array([0.2, -0.1, 1.0])
+    n /= np.linalg.norm(n)
+    u = np.cross(n, [1.0, 0, 0])
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    p0 = np.array([0.004, -0.003, -0.012])
+    g = np.linspace(-0.015, 0.015, 7)
+    pts = np.array([p0 + a * u + b * v for a in g for b in g])
+    pm = pts.mean(axis=0)
+    dn, do = [], []
+    for _ in range(6000):
+        q = pts + pts @ draw_strain(rng, 3e-4).T
+        m = q.mean(axis=0)
+        nn = np.linalg.svd(q - m)[2][2]
+        nn *= np.sign(nn @ n)
+        dn.append(nn - n)
+        do.append(nn @ (m - pm))        # the refitted plane's offset at the plate point
+    cov_n, var_o = plane_exposure_covariance(pm, n, strain_sigma=3e-4)
+    emp = np.cov(np.array(dn).T)
+    assert np.abs(emp - cov_n).max() < 0.08 * np.abs(cov_n).max()
+    assert np.isclose(np.var(do), var_o, rtol=0.1)

@@ -454,3 +454,31 @@ def exposure_covariance(centres, *, strain_sigma: float = 0.0, translation_sigma
             K[3 * i:3 * i + 3] = -cx
         C += rotation_sigma ** 2 * K @ K.T
     return 0.5 * (C + C.T)
+
+
+def plane_exposure_covariance(point, normal, *, strain_sigma: float = 0.0,
+                              translation_sigma: float = 0.0, rotation_sigma: float = 0.0
+                              ) -> tuple[np.ndarray, float]:
+    """``(cov_normal (3, 3), var_offset)`` one exposure's systematic error gives a plane
+    fitted in it (the model of :func:`exposure_covariance`): the strain ``E`` tilts the
+    normal by ``-(I - n n^T) E n`` and moves the plane at ``point`` along ``n`` by
+    ``n^T E p``; a rotation ``dtheta`` tilts it by ``dtheta x n`` and moves it by
+    ``n . (dtheta x p)``; a translation moves it by ``n . t``.  Scanner frame, m."""
+    p = np.asarray(point, dtype=np.float64).reshape(3)
+    n = np.asarray(normal, dtype=np.float64).reshape(3)
+    n = n / np.linalg.norm(n)
+
+    def M(c):   # E c = M(c) e, e = (Exx, Eyy, Ezz, Exy, Exz, Eyz) as exposure_covariance
+        x, y, z = c
+        return np.array([[x, 0, 0, y, z, 0], [0, y, 0, x, 0, z], [0, 0, z, 0, x, y]])
+
+    S = strain_sigma ** 2 * np.diag([1.0, 1.0, 1.0, 0.5, 0.5, 0.5])
+    Jn = -(np.eye(3) - np.outer(n, n)) @ M(n)
+    Jo = n @ M(p)
+    cov_n = Jn @ S @ Jn.T
+    var_o = float(Jo @ S @ Jo) + translation_sigma ** 2
+    if rotation_sigma > 0:
+        nx = np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])
+        cov_n += rotation_sigma ** 2 * nx @ nx.T
+        var_o += rotation_sigma ** 2 * float(np.sum(np.cross(p, n) ** 2))
+    return 0.5 * (cov_n + cov_n.T), var_o

@@ -94,7 +94,8 @@ def sse_from_events(events, certificates: dict, *, T_world_station: dict,
                             progress=progress)
     poses = ce.scan_poses(events, pose_mode=pose_mode, pose_topic=pose_topic,
                           max_gap_ns=max_gap_ns)
-    kept, pw, Cw = ce.world_centres([ce.CentreObs(**vars(o)) for o in fits], poses,
+    obs = with_exposure_errors([ce.CentreObs(**vars(o)) for o in fits], certificates)
+    kept, pw, Cw = ce.world_centres(obs, poses,
                                     T_world_station=T_world_station,
                                     T_ics_scanner=T_ics_scanner,
                                     cov_ics_scanner=cov_ics_scanner)
@@ -151,6 +152,32 @@ def sse_from_events(events, certificates: dict, *, T_world_station: dict,
                       n_scans=len({o.scan_id for o in kept}), n_views=len(kept),
                       info={'pose_mode': pose_mode, 'unlabelled': labels.count(None),
                             'plate_aided_placements': n_aided})
+
+
+def with_exposure_errors(obs, certificates) -> list:
+    """The fitted centres' (and plates') covariances plus the systematic error of their
+    exposure from the scanner's published error model (``rig.scanner`` of the certificates:
+    per-exposure strain and rigid sigmas; core.sphere_fit.exposure_covariance and
+    plane_exposure_covariance).  Without a model the fits' own (white noise) stay.  The
+    correlation between spheres and plate of one exposure is left out (one sphere per scan
+    in the SSE layouts)."""
+    from lsmetro_ros.core.calibration import scanner_model_from_certificates
+    from lsmetro_ros.core.sphere_fit import exposure_covariance, plane_exposure_covariance
+
+    model = scanner_model_from_certificates(certificates)
+    if model is None:
+        return obs
+    kw = dict(strain_sigma=model['per_scan_strain'],
+              translation_sigma=model['per_scan_translation_m'],
+              rotation_sigma=model['per_scan_rotation_rad'])
+    for o in obs:
+        o.cov_scanner = np.asarray(o.cov_scanner) + exposure_covariance(
+            np.asarray(o.centre_scanner)[None], **kw)
+        if o.plate is not None:
+            point, normal, cov_n, var_o = o.plate
+            dn, do = plane_exposure_covariance(point, normal, **kw)
+            o.plate = (point, normal, np.asarray(cov_n) + dn, float(var_o) + do)
+    return obs
 
 
 def _plate_aid(kept, labels, ids, T_world_station, T_ics_scanner, opts):
