@@ -28,9 +28,12 @@ def test_rlshs_mnct_targets_over_20_seeds():
 def test_igps_cal_targets_over_20_seeds():
     out = study('igps-cal', range(20))
     m = out['methods']
-    # Table 2's order: M-A (with a tracker) better than M-B
+    # Table 2's order and size (the paper measure held out on the verification run, §5.1)
     assert m['igps-tracker']['calibration_error_mm']['mean'] < \
         m['igps-no-tracker']['calibration_error_mm']['mean']
+    assert m['igps-tracker']['within_2x_of_paper'] and m['igps-no-tracker']['within_2x_of_paper']
+    # the measure is not in-sample: with the true calibration it is well above zero
+    assert m['lsmetro']['true_X_calibration_error_mm'] > 0.02
     # ours improves on both against truth and is efficient
     for other in ('igps-tracker', 'igps-no-tracker'):
         assert out['lsmetro_better_than'][other]['translation_error']
