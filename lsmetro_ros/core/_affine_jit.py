@@ -10,8 +10,8 @@ then the output precision), same outputs to the last bit or an ulp.
 numba is optional: :func:`available` is False without it (or with ``LSMETRO_JIT=0``), and
 the numpy path runs instead.  Compiled code is cached on disk (numba's ``cache=True``, in
 ``core/__pycache__``; ``scripts/setup.sh`` fills it), so a process loads it in about a
-second; :func:`warm_up` compiles or loads the common layouts, and until it has run the
-transform takes the numpy path (a node's first clouds never wait for a compiler).
+second; :func:`warm_up` compiles or loads the common layouts (the globalizer node calls it
+as it starts), and until it has run the transform takes the numpy path.
 """
 from __future__ import annotations
 
@@ -134,16 +134,6 @@ def warm_up() -> bool:
         affine_into(*xs, M, out)
     _STATE['ready'] = True
     return True
-
-
-def warm_up_in_background():
-    """Start :func:`warm_up` in a daemon thread (a node keeps spinning meanwhile); returns
-    the thread."""
-    import threading
-
-    t = threading.Thread(target=warm_up, name='lsmetro-jit-warm-up', daemon=True)
-    t.start()
-    return t
 
 
 def status() -> str:

@@ -290,11 +290,17 @@ def run_node(node_cls, args=None) -> int:
 
     name = node_cls.__module__.rsplit('.', 1)[-1]
     rclpy.init(args=args)
-    node = None
+    node = executor = None
     code = 0
     try:
+        # the executor first, in the instant after init: a signal that shut the context
+        # down while rclpy.spin was building its executor left one without its SIGINT guard
+        # condition, whose __del__ then printed a traceback
+        from rclpy.executors import SingleThreadedExecutor
+
+        executor = SingleThreadedExecutor()
         node = node_cls()
-        spin_until_shutdown(node)
+        spin_until_shutdown(node, executor)
     except LsmetroError as e:
         if node is not None:
             raise
@@ -307,11 +313,11 @@ def run_node(node_cls, args=None) -> int:
         if node is not None or rclpy.ok():
             raise
     finally:
-        _teardown(node, name, code)
+        _teardown(node, name, code, executor)
     return code
 
 
-def _teardown(node, name: str, code: int) -> None:
+def _teardown(node, name: str, code: int, executor=None) -> None:
     import os
     import sys
     import threading
@@ -328,6 +334,8 @@ def _teardown(node, name: str, code: int) -> None:
     watchdog.daemon = True
     watchdog.start()
     try:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -187,7 +187,14 @@ class GlobalizerNode(Node):
         if p['compute_threads'] < 0:
             raise LsmetroError(f"compute_threads: expected >= 0, got {p['compute_threads']}")
         _affine_jit.set_threads(p['compute_threads'])
-        self._jit_thread = _affine_jit.warm_up_in_background()
+        # load the compiled point loop now (numba's cache, filled by scripts/setup.sh: about
+        # a second), not in a thread: a compiler thread holding the GIL could delay a
+        # Ctrl-C and hang the interpreter's exit
+        t0 = time.monotonic()
+        _affine_jit.warm_up()
+        if time.monotonic() - t0 > 3.0:
+            self.get_logger().info(f'point loop compiled in {time.monotonic() - t0:.1f} s '
+                                   '(cached for the next start)')
         self.get_logger().info(
             f"globalizer: {p['cloud_topic']} + {p['pose_topic']} -> {p['output_topic']} "
             f"({p['output_precision']}, uncertainty {p['uncertainty']}); calibration "
