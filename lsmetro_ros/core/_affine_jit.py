@@ -29,6 +29,10 @@ JIT_INPUT_TYPES = (np.dtype('<f4'), np.dtype('<f8'))
 def _build():
     import numba as nb
 
+    # OpenMP (libgomp, which the set-up installs for open3d) or numba's own work queue; not
+    # TBB, whose wheel here is older than numba wants (a warning at every first use)
+    nb.config.THREADING_LAYER_PRIORITY = ['omp', 'workqueue', 'tbb']
+
     @nb.njit(parallel=True, cache=True, nogil=True)
     def kernel(x, y, z, M, out, src, dst, chunk):   # pragma: no cover - compiled
         n = x.shape[0]
