@@ -3,7 +3,7 @@ version: 1
 provenance:
   method: CMM certificates of the simulated artifacts
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T20:11:21+00:00'
+  time_utc: '2026-12-14T23:11:05+00:00'
   inputs: {}
 scenario: chen-lengths
 artifacts:
@@ -83,4 +83,6 @@ artifacts:
       '126': 0.01905, '127': 0.01905, '128': 0.01905, '129': 0.01905, '130': 0.01905,
       '131': 0.01905, '132': 0.01905}
     distances: []
-rig: {}
+rig:
+  scanner: {model: 'Creaform MAXscan (handheld laser scanner, one accumulated station)',
+    point_sigma_m: 2.5e-05, per_scan_strain: 0.0, per_scan_translation_m: 0.0, per_scan_rotation_rad: 0.0}

@@ -252,8 +252,8 @@ residuals: {}
 provenance:
   method: truth
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T20:11:20+00:00'
+  time_utc: '2026-12-14T23:11:05+00:00'
   inputs: {}
   scenario: chen-lengths
   seed: 0
-  bag_mcap_sha256: {chen-lengths.mcap: 744ec58aae21bbf7ea5ef025f31de082aa25c327ef602aa79a0ada4363c4c05c}
+  bag_mcap_sha256: {chen-lengths.mcap: f9784606ef64aa0d0187eb848233807ed920c25e32cb56e3ea0e61acedcbe80e}

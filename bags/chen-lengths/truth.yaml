@@ -3,11 +3,11 @@ version: 1
 provenance:
   method: lsmetro simulate (ground truth)
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T20:11:20+00:00'
+  time_utc: '2026-12-14T23:11:05+00:00'
   inputs: {}
   scenario: chen-lengths
   seed: 0
-  bag_mcap_sha256: {chen-lengths.mcap: 744ec58aae21bbf7ea5ef025f31de082aa25c327ef602aa79a0ada4363c4c05c}
+  bag_mcap_sha256: {chen-lengths.mcap: f9784606ef64aa0d0187eb848233807ed920c25e32cb56e3ea0e61acedcbe80e}
 scenario: chen-lengths
 seed: 0
 world_frame: world
@@ -24,6 +24,7 @@ targets:
   artifact: lengths
   kind: 0
   xyz: [-0.999997958312672, 2.97499895920151, -0.20000126705895097]
+  nominal_xyz: [-1.0, 2.975, -0.2]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -33,6 +34,7 @@ targets:
   artifact: lengths
   kind: 0
   xyz: [-0.8893264916886098, 2.974999772385109, -0.13610139313589908]
+  nominal_xyz: [-0.8893265, 2.975, -0.13610260000000002]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -42,6 +44,7 @@ targets:
   artifact: lengths
   kind: 0
   xyz: [-0.6772892413140534, 2.974999692313348, -0.2685928606308071]
+  nominal_xyz: [-0.6772904, 2.975, -0.268594]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -51,6 +54,7 @@ targets:
   artifact: lengths
   kind: 0
   xyz: [-0.5172444281014847, 2.974999160695473, -0.13215434526371106]
+  nominal_xyz: [-0.5172458, 2.975, -0.13215330000000003]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -60,6 +64,7 @@ targets:
   artifact: lengths
   kind: 0
   xyz: [0.012689688182524028, 2.9749981421907195, -0.27081526583246657]
+  nominal_xyz: [0.012690700000000055, 2.975, -0.2708142]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -69,6 +74,7 @@ targets:
   artifact: lengths
   kind: 0
   xyz: [1.210079603113063, 2.975000155053067, -0.12282156977404478]
+  nominal_xyz: [1.2100797, 2.975, -0.12282230000000001]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -78,6 +84,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [0.10000000000000009, 3.0, -0.2]
+  nominal_xyz: [0.10000000000000009, 3.0, -0.2]
   radius: 0.0
   scan_ball: false
   igps_receiver: false
@@ -87,6 +94,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [-0.95, 2.975, -0.4]
+  nominal_xyz: [-0.95, 2.975, -0.4]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -96,6 +104,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [-0.95, 2.975, 0.0]
+  nominal_xyz: [-0.95, 2.975, 0.0]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -105,6 +114,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [-0.8, 2.975, -0.4]
+  nominal_xyz: [-0.8, 2.975, -0.4]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -114,6 +124,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [-0.8, 2.975, 0.0]
+  nominal_xyz: [-0.8, 2.975, 0.0]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -123,6 +134,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [-0.65, 2.975, -0.4]
+  nominal_xyz: [-0.65, 2.975, -0.4]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -132,6 +144,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [-0.65, 2.975, 0.0]
+  nominal_xyz: [-0.65, 2.975, 0.0]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -141,6 +154,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [-0.5, 2.975, -0.4]
+  nominal_xyz: [-0.5, 2.975, -0.4]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -150,6 +164,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [-0.5, 2.975, 0.0]
+  nominal_xyz: [-0.5, 2.975, 0.0]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -159,6 +174,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [-0.35, 2.975, -0.4]
+  nominal_xyz: [-0.35, 2.975, -0.4]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -168,6 +184,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [-0.35, 2.975, 0.0]
+  nominal_xyz: [-0.35, 2.975, 0.0]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -177,6 +194,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [-0.19999999999999996, 2.975, -0.4]
+  nominal_xyz: [-0.19999999999999996, 2.975, -0.4]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -186,6 +204,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [-0.19999999999999996, 2.975, 0.0]
+  nominal_xyz: [-0.19999999999999996, 2.975, 0.0]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -195,6 +214,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [-0.050000000000000044, 2.975, -0.4]
+  nominal_xyz: [-0.050000000000000044, 2.975, -0.4]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -204,6 +224,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [-0.050000000000000044, 2.975, 0.0]
+  nominal_xyz: [-0.050000000000000044, 2.975, 0.0]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -213,6 +234,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [0.10000000000000009, 2.975, -0.4]
+  nominal_xyz: [0.10000000000000009, 2.975, -0.4]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -222,6 +244,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [0.10000000000000009, 2.975, 0.0]
+  nominal_xyz: [0.10000000000000009, 2.975, 0.0]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -231,6 +254,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [0.25, 2.975, -0.4]
+  nominal_xyz: [0.25, 2.975, -0.4]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -240,6 +264,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [0.25, 2.975, 0.0]
+  nominal_xyz: [0.25, 2.975, 0.0]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -249,6 +274,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [0.3999999999999999, 2.975, -0.4]
+  nominal_xyz: [0.3999999999999999, 2.975, -0.4]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -258,6 +284,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [0.3999999999999999, 2.975, 0.0]
+  nominal_xyz: [0.3999999999999999, 2.975, 0.0]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -267,6 +294,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [0.55, 2.975, -0.4]
+  nominal_xyz: [0.55, 2.975, -0.4]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -276,6 +304,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [0.55, 2.975, 0.0]
+  nominal_xyz: [0.55, 2.975, 0.0]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -285,6 +314,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [0.7, 2.975, -0.4]
+  nominal_xyz: [0.7, 2.975, -0.4]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -294,6 +324,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [0.7, 2.975, 0.0]
+  nominal_xyz: [0.7, 2.975, 0.0]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -303,6 +334,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [0.8500000000000001, 2.975, -0.4]
+  nominal_xyz: [0.8500000000000001, 2.975, -0.4]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -312,6 +344,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [0.8500000000000001, 2.975, 0.0]
+  nominal_xyz: [0.8500000000000001, 2.975, 0.0]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -321,6 +354,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [1.0, 2.975, -0.4]
+  nominal_xyz: [1.0, 2.975, -0.4]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -330,6 +364,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [1.0, 2.975, 0.0]
+  nominal_xyz: [1.0, 2.975, 0.0]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -339,6 +374,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [1.15, 2.975, -0.4]
+  nominal_xyz: [1.15, 2.975, -0.4]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -348,6 +384,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [1.15, 2.975, 0.0]
+  nominal_xyz: [1.15, 2.975, 0.0]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -357,6 +394,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [1.2999999999999998, 2.975, -0.4]
+  nominal_xyz: [1.2999999999999998, 2.975, -0.4]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false
@@ -366,6 +404,7 @@ targets:
   artifact: references
   kind: 0
   xyz: [1.2999999999999998, 2.975, 0.0]
+  nominal_xyz: [1.2999999999999998, 2.975, 0.0]
   radius: 0.01905
   scan_ball: true
   igps_receiver: false

@@ -20,8 +20,8 @@ residuals: {}
 provenance:
   method: truth
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T20:11:32+00:00'
+  time_utc: '2026-12-14T23:10:52+00:00'
   inputs: {}
   scenario: igps-cal
   seed: 0
-  bag_mcap_sha256: {igps-cal.mcap: 06c0973e39ee9436ad031411fcb80d91bdbaebbc394ceef45e33e975335c9a49}
+  bag_mcap_sha256: {igps-cal.mcap: 07e7d0ec3cdcefe6967e24ea326bf4b671778dd11bfdb56d66809e3d3d5630f4}

@@ -3,7 +3,7 @@ version: 1
 provenance:
   method: CMM certificates of the simulated artifacts
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T20:11:32+00:00'
+  time_utc: '2026-12-14T23:10:53+00:00'
   inputs: {}
 scenario: igps-cal
 artifacts:
@@ -51,3 +51,5 @@ rig:
   - id: 4
     sensor: 2
     xyz: [0.08, -0.09, 0.12]
+  scanner: {model: LMI Gocator 3210 (binocular structured light), point_sigma_m: 1.75e-05,
+    per_scan_strain: 0.00031, per_scan_translation_m: 0.0, per_scan_rotation_rad: 0.0}

@@ -3,11 +3,11 @@ version: 1
 provenance:
   method: lsmetro simulate (ground truth)
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T20:11:32+00:00'
+  time_utc: '2026-12-14T23:10:52+00:00'
   inputs: {}
   scenario: igps-cal
   seed: 0
-  bag_mcap_sha256: {igps-cal.mcap: 06c0973e39ee9436ad031411fcb80d91bdbaebbc394ceef45e33e975335c9a49}
+  bag_mcap_sha256: {igps-cal.mcap: 07e7d0ec3cdcefe6967e24ea326bf4b671778dd11bfdb56d66809e3d3d5630f4}
 scenario: igps-cal
 seed: 0
 world_frame: world
@@ -29,6 +29,7 @@ targets:
   artifact: monuments
   kind: 4
   xyz: [-0.6506399012406026, -2.9859325155371783, -0.9989528405525628]
+  nominal_xyz: [-0.6506399012406026, -2.9859325155371783, -0.9989528405525628]
   radius: 0.00635
   scan_ball: false
   igps_receiver: true
@@ -38,6 +39,7 @@ targets:
   artifact: monuments
   kind: 4
   xyz: [5.144733716706487, -4.539051161989816, -0.2979056963147302]
+  nominal_xyz: [5.144733716706487, -4.539051161989816, -0.2979056963147302]
   radius: 0.00635
   scan_ball: false
   igps_receiver: true
@@ -47,6 +49,7 @@ targets:
   artifact: monuments
   kind: 4
   xyz: [6.697854684216958, 1.2567371366850013, -1.0958112403632865]
+  nominal_xyz: [6.697854684216958, 1.2567371366850013, -1.0958112403632865]
   radius: 0.00635
   scan_ball: false
   igps_receiver: true
@@ -56,6 +59,7 @@ targets:
   artifact: monuments
   kind: 4
   xyz: [0.9020149909430804, 2.8093301844497116, 0.0031414783210450548]
+  nominal_xyz: [0.9020149909430804, 2.8093301844497116, 0.0031414783210450548]
   radius: 0.00635
   scan_ball: false
   igps_receiver: true
@@ -65,6 +69,7 @@ targets:
   artifact: board
   kind: 3
   xyz: [3.4741949437417934, -1.0270842022526911, -0.5673122584755447]
+  nominal_xyz: [3.474193871701762, -1.0270836599544335, -0.5673127789940627]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -74,6 +79,7 @@ targets:
   artifact: board
   kind: 3
   xyz: [3.543927449331858, -1.0209821572694329, -0.5672928273841049]
+  nominal_xyz: [3.5439274978140527, -1.0209827587341778, -0.5672929413546326]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -83,6 +89,7 @@ targets:
   artifact: board
   kind: 3
   xyz: [3.538698676791368, -0.9612104613935633, -0.5672766879452968]
+  nominal_xyz: [3.5386981493441483, -0.9612110793584526, -0.5672768421056521]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -92,6 +99,7 @@ targets:
   artifact: board
   kind: 3
   xyz: [3.469401031051744, -0.972293414841209, -0.5672976016427709]
+  nominal_xyz: [3.4694003022710165, -0.9722929538600187, -0.567298021349164]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -101,6 +109,7 @@ targets:
   artifact: board
   kind: 3
   xyz: [3.506453320667709, -0.9941391849307004, -0.5972938796470217]
+  nominal_xyz: [3.5064537784450684, -0.9941386096783109, -0.5972948082652269]
   radius: 0.0
   scan_ball: false
   igps_receiver: false

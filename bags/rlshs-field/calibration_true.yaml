@@ -20,8 +20,8 @@ residuals: {}
 provenance:
   method: truth
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T20:11:43+00:00'
+  time_utc: '2026-12-14T23:10:28+00:00'
   inputs: {}
   scenario: rlshs-field
   seed: 0
-  bag_mcap_sha256: {rlshs-field.mcap: 5f58a8d5620e82cd837b33e270082a0bc3999643c63ec90daab7bc0859bff66d}
+  bag_mcap_sha256: {rlshs-field.mcap: 4c8677a8904c0868a5fdcd5180219cb0f82e644367b80c59dee2617fc4d43f8a}

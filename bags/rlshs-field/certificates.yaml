@@ -3,7 +3,7 @@ version: 1
 provenance:
   method: CMM certificates of the simulated artifacts
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T20:11:44+00:00'
+  time_utc: '2026-12-14T23:10:29+00:00'
   inputs: {}
 scenario: rlshs-field
 artifacts:

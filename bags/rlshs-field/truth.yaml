@@ -3,11 +3,11 @@ version: 1
 provenance:
   method: lsmetro simulate (ground truth)
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T20:11:43+00:00'
+  time_utc: '2026-12-14T23:10:28+00:00'
   inputs: {}
   scenario: rlshs-field
   seed: 0
-  bag_mcap_sha256: {rlshs-field.mcap: 5f58a8d5620e82cd837b33e270082a0bc3999643c63ec90daab7bc0859bff66d}
+  bag_mcap_sha256: {rlshs-field.mcap: 4c8677a8904c0868a5fdcd5180219cb0f82e644367b80c59dee2617fc4d43f8a}
 scenario: rlshs-field
 seed: 0
 world_frame: world
@@ -39,6 +39,7 @@ targets:
   artifact: mdcc_1
   kind: 0
   xyz: [1.199999077261378, 1.8000007694379885, -1.219999479600755]
+  nominal_xyz: [1.2, 1.8, -1.22]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -48,6 +49,7 @@ targets:
   artifact: mdcc_1
   kind: 0
   xyz: [1.0530231701035082, 1.769035271141235, -1.1895878861925546]
+  nominal_xyz: [1.05302325820027, 1.7690358681223652, -1.1895879999999999]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -57,6 +59,7 @@ targets:
   artifact: mdcc_1
   kind: 0
   xyz: [0.9204516396272286, 1.8799491016582957, -1.140166846156674]
+  nominal_xyz: [0.9204522926168479, 1.8799495851698027, -1.140167]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -66,6 +69,7 @@ targets:
   artifact: mdcc_1
   kind: 0
   xyz: [0.7661453937260606, 1.799635869863349, -1.1998425803477364]
+  nominal_xyz: [0.7661460002634112, 1.7996352568520253, -1.199843]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -75,6 +79,7 @@ targets:
   artifact: mdcc_1
   kind: 0
   xyz: [0.6414071049570922, 1.9288667607507377, -1.1493550710953597]
+  nominal_xyz: [0.6414065298042185, 1.9288663034296964, -1.149356]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -84,6 +89,7 @@ targets:
   artifact: mdcc_1
   kind: 0
   xyz: [0.48882712068527245, 1.859021159688836, -1.2097120775265335]
+  nominal_xyz: [0.48882712352715785, 1.8590215279905868, -1.209712]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -93,6 +99,7 @@ targets:
   artifact: mdcc_1
   kind: 0
   xyz: [0.35804027429102536, 1.979257062591151, -1.1599203814911083]
+  nominal_xyz: [0.3580408057600446, 1.9792565847041745, -1.159921]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -102,6 +109,7 @@ targets:
   artifact: mdcc_1
   kind: 0
   xyz: [0.20916665038426374, 1.9388716898392782, -1.180196126537715]
+  nominal_xyz: [0.2091666433128606, 1.9388728518325158, -1.1801949999999999]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -111,6 +119,7 @@ targets:
   artifact: mdcc_2
   kind: 0
   xyz: [5.199999441184109, -2.4999990062516644, -0.35000008453262454]
+  nominal_xyz: [5.2, -2.5, -0.35]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -120,6 +129,7 @@ targets:
   artifact: mdcc_2
   kind: 0
   xyz: [5.350121570256782, -2.4950286165224416, -0.31958784021649506]
+  nominal_xyz: [5.350120699910438, -2.4950285262345586, -0.319588]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -129,6 +139,7 @@ targets:
   artifact: mdcc_2
   kind: 0
   xyz: [5.461417956263287, -2.627278078751352, -0.27016739708580195]
+  nominal_xyz: [5.461417649797753, -2.627277921283384, -0.270167]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -138,6 +149,7 @@ targets:
   artifact: mdcc_2
   kind: 0
   xyz: [5.627325565052089, -2.574978052642153, -0.3298431605468952]
+  nominal_xyz: [5.627326119598911, -2.574978754547784, -0.329843]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -147,6 +159,7 @@ targets:
   artifact: mdcc_2
   kind: 0
   xyz: [5.727729881926525, -2.723905773097408, -0.2793555909777593]
+  nominal_xyz: [5.727729781477559, -2.723907272875733, -0.279356]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -156,6 +169,7 @@ targets:
   artifact: mdcc_2
   kind: 0
   xyz: [5.890119290947569, -2.681618715758841, -0.3397121914027213]
+  nominal_xyz: [5.8901195817037655, -2.681618732365415, -0.33971199999999996]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -165,6 +179,7 @@ targets:
   artifact: mdcc_2
   kind: 0
   xyz: [5.99804008306225, -2.822736937183786, -0.2899212807020606]
+  nominal_xyz: [5.998040362938743, -2.822737954144846, -0.289921]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -174,6 +189,7 @@ targets:
   artifact: mdcc_2
   kind: 0
   xyz: [6.151665761827326, -2.808819776700954, -0.31019376944679744]
+  nominal_xyz: [6.15166535396048, -2.808819467927907, -0.310195]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -183,6 +199,7 @@ targets:
   artifact: mdcc_3
   kind: 0
   xyz: [6.300000233763416, 2.199999997092751, 0.5499984896799935]
+  nominal_xyz: [6.3, 2.2, 0.55]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -192,6 +209,7 @@ targets:
   artifact: mdcc_3
   kind: 0
   xyz: [6.148303549755429, 2.187724108370603, 0.5679860659761145]
+  nominal_xyz: [6.14830409429558, 2.1877255476384048, 0.5679866575199152]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -201,6 +219,7 @@ targets:
   artifact: mdcc_3
   kind: 0
   xyz: [6.026616329075607, 2.3149378120928086, 0.6044326202223398]
+  nominal_xyz: [6.02661699778455, 2.3149391853484182, 0.6044323665855992]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -210,6 +229,7 @@ targets:
   artifact: mdcc_3
   kind: 0
   xyz: [5.869217462724839, 2.2525443126328994, 0.5326404465762303]
+  nominal_xyz: [5.869217479168206, 2.2525430828198534, 0.5326398454041537]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -219,6 +239,7 @@ targets:
   artifact: mdcc_3
   kind: 0
   xyz: [5.757427363708576, 2.3970125179226773, 0.5706011477227694]
+  nominal_xyz: [5.757426946290753, 2.3970122699695127, 0.5706012308147477]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -228,6 +249,7 @@ targets:
   artifact: mdcc_3
   kind: 0
   xyz: [5.603074063557426, 2.344781727252149, 0.49815324487198787]
+  nominal_xyz: [5.6030736758704665, 2.3447821374186595, 0.49815334764151487]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -237,6 +259,7 @@ targets:
   artifact: mdcc_3
   kind: 0
   xyz: [5.484260799545969, 2.4810384729747454, 0.535009874845095]
+  nominal_xyz: [5.4842610338621585, 2.481038950280096, 0.5350086119445843]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -246,6 +269,7 @@ targets:
   artifact: mdcc_3
   kind: 0
   xyz: [5.33380403566547, 2.458502767062114, 0.5024519473180514]
+  nominal_xyz: [5.3338030284966464, 2.458502434399886, 0.5024526405351405]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -255,6 +279,7 @@ targets:
   artifact: mdcc_4
   kind: 0
   xyz: [9.00000117370018, -0.39999932986778713, 1.5499994811074782]
+  nominal_xyz: [9.0, -0.4, 1.55]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -264,6 +289,7 @@ targets:
   artifact: mdcc_4
   kind: 0
   xyz: [8.93651778333073, -0.2609070008025159, 1.5604598016076452]
+  nominal_xyz: [8.936517810617353, -0.26090852875468984, 1.560459641246272]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -273,6 +299,7 @@ targets:
   artifact: mdcc_4
   kind: 0
   xyz: [9.014292767658029, -0.10135571288502065, 1.5889804402670789]
+  nominal_xyz: [9.014291818601055, -0.1013556965614914, 1.5889806196179912]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -282,6 +309,7 @@ targets:
   artifact: mdcc_4
   kind: 0
   xyz: [8.90216860852991, 0.021281796718800927, 1.51017566027059]
+  nominal_xyz: [8.902168559351779, 0.021282193495176183, 1.510174713578098]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -291,6 +319,7 @@ targets:
   artifact: mdcc_4
   kind: 0
   xyz: [8.999535209727267, 0.17752308131447858, 1.540475024215169]
+  nominal_xyz: [8.99953478198795, 0.17752301948471005, 1.5404758528746938]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -300,6 +329,7 @@ targets:
   artifact: mdcc_4
   kind: 0
   xyz: [8.898009347474115, 0.30074245463324845, 1.4610317883338275]
+  nominal_xyz: [8.898009240125733, 0.30074159562750347, 1.4610317753425994]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -309,6 +339,7 @@ targets:
   artifact: mdcc_4
   kind: 0
   xyz: [8.985262067822639, 0.4607099558652892, 1.489984231209399]
+  nominal_xyz: [8.985262254198755, 0.46070822029727354, 1.4899845642572043]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -318,6 +349,7 @@ targets:
   artifact: mdcc_4
   kind: 0
   xyz: [8.912790535742134, 0.5924960560540564, 1.4501715001441111]
+  nominal_xyz: [8.912790350331584, 0.592496740835116, 1.4501724278498955]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -327,6 +359,7 @@ targets:
   artifact: mdcc_5
   kind: 0
   xyz: [3.299998727413969, -0.6000008721629807, -0.8999997696664632]
+  nominal_xyz: [3.3, -0.6, -0.9]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -336,6 +369,7 @@ targets:
   artifact: mdcc_5
   kind: 0
   xyz: [3.3101165051368815, -0.5247815494326448, -0.7668613867102962]
+  nominal_xyz: [3.3101156691336002, -0.524782135944797, -0.7668618161384476]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -345,6 +379,7 @@ targets:
   artifact: mdcc_5
   kind: 0
   xyz: [3.402310054689171, -0.5667157789994871, -0.6183304523562665]
+  nominal_xyz: [3.4023094101294657, -0.5667157416066536, -0.6183315645955946]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -354,6 +389,7 @@ targets:
   artifact: mdcc_5
   kind: 0
   xyz: [3.437057701763907, -0.4057011534425645, -0.5365472473756838]
+  nominal_xyz: [3.437058604630538, -0.40570112583622153, -0.5365462654347626]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -363,6 +399,7 @@ targets:
   artifact: mdcc_5
   kind: 0
   xyz: [3.538655718022712, -0.46484667416282716, -0.39166971312338106]
+  nominal_xyz: [3.5386561477204848, -0.4648456813958406, -0.3916690869533277]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -372,6 +409,7 @@ targets:
   artifact: mdcc_5
   kind: 0
   xyz: [3.5805389691665304, -0.3116931876808097, -0.31048127837394446]
+  nominal_xyz: [3.58053957344223, -0.31169249536464533, -0.3104810652364195]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -381,6 +419,7 @@ targets:
   artifact: mdcc_5
   kind: 0
   xyz: [3.678388186474612, -0.36125547404170144, -0.1621242258267782]
+  nominal_xyz: [3.678387609678191, -0.3612555396715511, -0.16212359187293246]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false
@@ -390,6 +429,7 @@ targets:
   artifact: mdcc_5
   kind: 0
   xyz: [3.71439331470235, -0.2517926667693977, -0.057591746706097124]
+  nominal_xyz: [3.7143930440571764, -0.25179211642840404, -0.057592424903113004]
   radius: 0.01905
   scan_ball: false
   igps_receiver: false

@@ -20,8 +20,8 @@ residuals: {}
 provenance:
   method: truth
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T20:11:57+00:00'
+  time_utc: '2026-12-14T23:10:47+00:00'
   inputs: {}
   scenario: rlshs-inspection
   seed: 0
-  bag_mcap_sha256: {rlshs-inspection.mcap: cc4851525defb07b3e3ef6f55f2f39cefcd026b33c5ca837f076dfde92a2446e}
+  bag_mcap_sha256: {rlshs-inspection.mcap: 95682905fe0a1ea9f43a13aa0f5d272d61eaa36b6149ad8e1787d1f1f4209c89}

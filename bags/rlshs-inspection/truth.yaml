@@ -3,11 +3,11 @@ version: 1
 provenance:
   method: lsmetro simulate (ground truth)
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T20:11:57+00:00'
+  time_utc: '2026-12-14T23:10:47+00:00'
   inputs: {}
   scenario: rlshs-inspection
   seed: 0
-  bag_mcap_sha256: {rlshs-inspection.mcap: cc4851525defb07b3e3ef6f55f2f39cefcd026b33c5ca837f076dfde92a2446e}
+  bag_mcap_sha256: {rlshs-inspection.mcap: 95682905fe0a1ea9f43a13aa0f5d272d61eaa36b6149ad8e1787d1f1f4209c89}
 scenario: rlshs-inspection
 seed: 0
 world_frame: world
@@ -167,6 +167,7 @@ targets:
   artifact: component
   kind: 3
   xyz: [7.470043, -0.479766, 0.952147]
+  nominal_xyz: [7.470043, -0.479766, 0.952147]
   radius: 0.0
   scan_ball: false
   igps_receiver: false
@@ -176,6 +177,7 @@ targets:
   artifact: component
   kind: 3
   xyz: [6.340551, -0.348523, 0.286296]
+  nominal_xyz: [6.340551, -0.348523, 0.286296]
   radius: 0.0
   scan_ball: false
   igps_receiver: false
@@ -185,6 +187,7 @@ targets:
   artifact: component
   kind: 3
   xyz: [5.387999, 0.130724, 0.316749]
+  nominal_xyz: [5.387999, 0.130724, 0.316749]
   radius: 0.0
   scan_ball: false
   igps_receiver: false
@@ -194,6 +197,7 @@ targets:
   artifact: component
   kind: 3
   xyz: [4.387968, 0.579711, 0.328589]
+  nominal_xyz: [4.387968, 0.579711, 0.328589]
   radius: 0.0
   scan_ball: false
   igps_receiver: false
@@ -203,6 +207,7 @@ targets:
   artifact: component
   kind: 3
   xyz: [7.0, 0.0, -0.3]
+  nominal_xyz: [7.0, 0.0, -0.3]
   radius: 0.0
   scan_ball: false
   igps_receiver: false
@@ -212,6 +217,7 @@ targets:
   artifact: component
   kind: 3
   xyz: [1.0, -0.6, -0.2686]
+  nominal_xyz: [1.0, -0.6, -0.2686]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -221,6 +227,7 @@ targets:
   artifact: component
   kind: 3
   xyz: [2.5, -0.6, -0.2686]
+  nominal_xyz: [2.5, -0.6, -0.2686]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -230,6 +237,7 @@ targets:
   artifact: component
   kind: 3
   xyz: [4.0, -0.6, -0.2686]
+  nominal_xyz: [4.0, -0.6, -0.2686]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -239,6 +247,7 @@ targets:
   artifact: component
   kind: 3
   xyz: [5.5, -0.6, -0.2686]
+  nominal_xyz: [5.5, -0.6, -0.2686]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -248,6 +257,7 @@ targets:
   artifact: component
   kind: 3
   xyz: [8.5, -0.6, -0.2686]
+  nominal_xyz: [8.5, -0.6, -0.2686]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -257,6 +267,7 @@ targets:
   artifact: component
   kind: 3
   xyz: [10.0, -0.6, -0.2686]
+  nominal_xyz: [10.0, -0.6, -0.2686]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -266,6 +277,7 @@ targets:
   artifact: component
   kind: 3
   xyz: [11.5, -0.6, -0.2686]
+  nominal_xyz: [11.5, -0.6, -0.2686]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -275,6 +287,7 @@ targets:
   artifact: component
   kind: 3
   xyz: [13.0, -0.6, -0.2686]
+  nominal_xyz: [13.0, -0.6, -0.2686]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false

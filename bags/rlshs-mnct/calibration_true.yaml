@@ -20,8 +20,8 @@ residuals: {}
 provenance:
   method: truth
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T20:12:10+00:00'
+  time_utc: '2026-12-14T23:10:35+00:00'
   inputs: {}
   scenario: rlshs-mnct
   seed: 0
-  bag_mcap_sha256: {rlshs-mnct.mcap: 4d644f872db0f96911edce869ece1e6526fe22e5e7a03c340a3896587e0ca752}
+  bag_mcap_sha256: {rlshs-mnct.mcap: 28ab6b72f6e70a63af94fcfa6593bf59df294e0787b4aca25037460c21feb600}

@@ -3,11 +3,11 @@ version: 1
 provenance:
   method: lsmetro simulate (ground truth)
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T20:12:10+00:00'
+  time_utc: '2026-12-14T23:10:35+00:00'
   inputs: {}
   scenario: rlshs-mnct
   seed: 0
-  bag_mcap_sha256: {rlshs-mnct.mcap: 4d644f872db0f96911edce869ece1e6526fe22e5e7a03c340a3896587e0ca752}
+  bag_mcap_sha256: {rlshs-mnct.mcap: 28ab6b72f6e70a63af94fcfa6593bf59df294e0787b4aca25037460c21feb600}
 scenario: rlshs-mnct
 seed: 0
 world_frame: world
@@ -34,6 +34,7 @@ targets:
   artifact: mnct
   kind: 2
   xyz: [4.432131010312901, -1.4486889764460693, -0.19999947960075498]
+  nominal_xyz: [4.432129809471617, -1.4486889382152814, -0.2]
   radius: 0.00635
   scan_ball: true
   igps_receiver: false
@@ -43,6 +44,7 @@ targets:
   artifact: mnct
   kind: 2
   xyz: [4.445119892411295, -1.4411884135499489, -0.19399988619255468]
+  nominal_xyz: [4.445120190528383, -1.4411889382152816, -0.194]
   radius: 0.00635
   scan_ball: true
   igps_receiver: false
@@ -52,6 +54,7 @@ targets:
   artifact: mnct
   kind: 2
   xyz: [4.426380026355051, -1.4387288630389412, -0.19399984615667404]
+  nominal_xyz: [4.426379809471617, -1.4387296460717605, -0.194]
   radius: 0.00635
   scan_ball: true
   igps_receiver: false
@@ -61,6 +64,7 @@ targets:
   artifact: mnct
   kind: 2
   xyz: [4.439371045893793, -1.4312297557095954, -0.1999995803477364]
+  nominal_xyz: [4.439370190528383, -1.4312296460717604, -0.2]
   radius: 0.00635
   scan_ball: true
   igps_receiver: false
@@ -70,6 +74,7 @@ targets:
   artifact: mnct
   kind: 2
   xyz: [4.420629637799914, -1.4287710684016046, -0.1999990710953597]
+  nominal_xyz: [4.420629809471617, -1.4287703539282395, -0.2]
   radius: 0.00635
   scan_ball: true
   igps_receiver: false
@@ -79,6 +84,7 @@ targets:
   artifact: mnct
   kind: 2
   xyz: [4.43361996601862, -1.4212700619528598, -0.1940000775265335]
+  nominal_xyz: [4.433620190528383, -1.4212703539282394, -0.194]
   radius: 0.00635
   scan_ball: true
   igps_receiver: false
@@ -88,6 +94,7 @@ targets:
   artifact: mnct
   kind: 2
   xyz: [4.4148805224915195, -1.4188111111597943, -0.1939993814911084]
+  nominal_xyz: [4.414879809471617, -1.4188110617847183, -0.194]
   radius: 0.00635
   scan_ball: true
   igps_receiver: false
@@ -97,6 +104,7 @@ targets:
   artifact: mnct
   kind: 2
   xyz: [4.42786946956157, -1.411310150475142, -0.200001126537715]
+  nominal_xyz: [4.427870190528383, -1.4113110617847184, -0.2]
   radius: 0.00635
   scan_ball: true
   igps_receiver: false
@@ -106,6 +114,7 @@ targets:
   artifact: mnct
   kind: 2
   xyz: [4.42999888758025, -1.4299997503337114, -0.20850008453262459]
+  nominal_xyz: [4.43, -1.43, -0.20850000000000002]
   radius: 0.0
   scan_ball: false
   igps_receiver: false

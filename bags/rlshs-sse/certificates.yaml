@@ -3,7 +3,7 @@ version: 1
 provenance:
   method: CMM certificates of the simulated artifacts
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T20:12:23+00:00'
+  time_utc: '2026-12-14T23:10:40+00:00'
   inputs: {}
 scenario: rlshs-sse
 artifacts:
@@ -104,3 +104,6 @@ rig:
     '9003': [0.017069, -0.026752, -0.046045]
     '9004': [0.016721, 0.047503, -0.012174]
   distance_sigma_m: 1.0e-06
+  scanner: {model: 'LMI Gocator 3 series (binocular structured light, 5 Mpixel)',
+    point_sigma_m: 1.25e-05, per_scan_strain: 0.00041, per_scan_translation_m: 0.0,
+    per_scan_rotation_rad: 0.0}

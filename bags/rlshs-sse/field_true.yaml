@@ -63,8 +63,8 @@ residuals: {}
 provenance:
   method: truth
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T20:12:23+00:00'
+  time_utc: '2026-12-14T23:10:40+00:00'
   inputs: {}
   scenario: rlshs-sse
   seed: 0
-  bag_mcap_sha256: {rlshs-sse.mcap: 34775280d2b1480702cfe4681cbb64d26378f11cf583ffe3ceb9966b1193b9d0}
+  bag_mcap_sha256: {rlshs-sse.mcap: 4c79d9685556a698f0d0dfb17be44a1c4db9a07af53b1cc1cdbcd3ee1849d2a5}

@@ -7,11 +7,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 303000000000
-    message_count: 6244
+    message_count: 6242
     path: rlshs-sse.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 6244
+  message_count: 6242
   relative_file_paths:
   - rlshs-sse.mcap
   ros_distro: rosbags
@@ -35,7 +35,7 @@ rosbag2_bagfile_information:
       type: rosgraph_msgs/msg/Clock
       type_description_hash: 
         RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-  - message_count: 48
+  - message_count: 46
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles: []

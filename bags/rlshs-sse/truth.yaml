@@ -3,11 +3,11 @@ version: 1
 provenance:
   method: lsmetro simulate (ground truth)
   software: lsmetro_ros 0.1.0
-  time_utc: '2026-12-14T20:12:23+00:00'
+  time_utc: '2026-12-14T23:10:40+00:00'
   inputs: {}
   scenario: rlshs-sse
   seed: 0
-  bag_mcap_sha256: {rlshs-sse.mcap: 34775280d2b1480702cfe4681cbb64d26378f11cf583ffe3ceb9966b1193b9d0}
+  bag_mcap_sha256: {rlshs-sse.mcap: 4c79d9685556a698f0d0dfb17be44a1c4db9a07af53b1cc1cdbcd3ee1849d2a5}
 scenario: rlshs-sse
 seed: 0
 world_frame: world
@@ -39,6 +39,7 @@ targets:
   artifact: tool_p1
   kind: 3
   xyz: [-0.425736979156336, 0.39999936647052453, -0.869999479600755]
+  nominal_xyz: [-0.425738, 0.4, -0.87]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -48,6 +49,7 @@ targets:
   artifact: tool_p1
   kind: 3
   xyz: [0.4257380041556951, 0.40000060343205046, -0.8699998861925546]
+  nominal_xyz: [0.425738, 0.4, -0.87]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -57,6 +59,7 @@ targets:
   artifact: tool_p1
   kind: 3
   xyz: [-0.49999942065702674, 0.6300005696845965, -0.869999846156674]
+  nominal_xyz: [-0.5, 0.63, -0.87]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -66,6 +69,7 @@ targets:
   artifact: tool_p1
   kind: 3
   xyz: [0.5000006859492576, 0.5079704773681445, -0.8699995803477364]
+  nominal_xyz: [0.5, 0.507971, -0.87]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -75,6 +79,7 @@ targets:
   artifact: tool_p1
   kind: 3
   xyz: [-5.059087380054593e-07, 0.49999946708376675, -0.8999990710953597]
+  nominal_xyz: [0.0, 0.5, -0.9]
   radius: 0.0
   scan_ball: false
   igps_receiver: false
@@ -84,6 +89,7 @@ targets:
   artifact: tool_p2
   kind: 3
   xyz: [2.0742619515565313, 1.4008778460310043, 0.26721706360774733]
+  nominal_xyz: [2.074262, 1.4008775024805695, 0.26721691769356515]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -93,6 +99,7 @@ targets:
   artifact: tool_p2
   kind: 3
   xyz: [2.9257385928058115, 1.4008768206555888, 0.2672171953345119]
+  nominal_xyz: [2.925738, 1.4008775024805695, 0.26721691769356515]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -102,6 +109,7 @@ targets:
   artifact: tool_p2
   kind: 3
   xyz: [1.9999998312792133, 1.5892840606021634, 0.3991392346898353]
+  nominal_xyz: [2.0, 1.5892824726670376, 0.3991394980543057]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -111,6 +119,7 @@ targets:
   artifact: tool_p2
   kind: 3
   xyz: [2.9999991614493813, 1.4893228490757566, 0.3291469129038057]
+  nominal_xyz: [3.0, 1.4893221678544961, 0.32914653910282393]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -120,6 +129,7 @@ targets:
   artifact: tool_p2
   kind: 3
   xyz: [2.5000008556490525, 1.5000000583247048, 0.3000002358990405]
+  nominal_xyz: [2.5, 1.5, 0.3]
   radius: 0.0
   scan_ball: false
   igps_receiver: false
@@ -129,6 +139,7 @@ targets:
   artifact: tool_p3
   kind: 3
   xyz: [6.125924305573486, 0.7829908803498568, 0.9283972133971335]
+  nominal_xyz: [6.125924094159913, 0.7829904667410398, 0.9283974596215562]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -138,6 +149,7 @@ targets:
   artifact: tool_p3
   kind: 3
   xyz: [6.926048976310474, 1.074212519516287, 0.9283978090591161]
+  nominal_xyz: [6.926049808136216, 1.0742124102994068, 0.9283974596215562]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -147,6 +159,7 @@ targets:
   artifact: tool_p3
   kind: 3
   xyz: [6.01680785045595, 0.8656562443096519, 1.1275847691609802]
+  nominal_xyz: [6.016808324272658, 0.8656560182477685, 1.127583302491977]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -156,6 +169,7 @@ targets:
   artifact: tool_p3
   kind: 3
   xyz: [6.977368824393224, 1.1503413107987377, 1.0219029286588535]
+  nominal_xyz: [6.977369133093511, 1.1503412861624953, 1.0219030884935658]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -165,6 +179,7 @@ targets:
   artifact: tool_p3
   kind: 3
   xyz: [6.499999220815857, 1.000000443707718, 1.0000006223582794]
+  nominal_xyz: [6.5, 1.0, 1.0]
   radius: 0.0
   scan_ball: false
   igps_receiver: false
@@ -174,6 +189,7 @@ targets:
   artifact: tool_p4
   kind: 3
   xyz: [8.76966891159633, -1.8717526816954624, -0.26999876944679746]
+  nominal_xyz: [8.769668451309856, -1.8717529049274533, -0.27]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -183,6 +199,7 @@ targets:
   artifact: tool_p4
   kind: 3
   xyz: [9.371752879216217, -1.2696685586130654, -0.27000152431796626]
+  nominal_xyz: [9.371752904927453, -1.2696684513098564, -0.27]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -192,6 +209,7 @@ targets:
   artifact: tool_p4
   kind: 3
   xyz: [8.554521789723015, -1.7616282817765745, -0.27000057591652876]
+  nominal_xyz: [8.554522727852476, -1.7616295090390226, -0.27]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -201,6 +219,7 @@ targets:
   artifact: tool_p4
   kind: 3
   xyz: [9.347916171107771, -1.1408090119200425, -0.26999972200980843]
+  nominal_xyz: [9.347917042440436, -1.1408102612538882, -0.27]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -210,6 +229,7 @@ targets:
   artifact: tool_p4
   kind: 3
   xyz: [9.000001035322539, -1.500000638614634, -0.29999937198967436]
+  nominal_xyz: [9.0, -1.5, -0.3]
   radius: 0.0
   scan_ball: false
   igps_receiver: false
@@ -219,6 +239,7 @@ targets:
   artifact: tool_p5
   kind: 3
   xyz: [10.733097079510824, 0.8375038064308375, 1.1162909772235299]
+  nominal_xyz: [10.733097256286916, 0.8375035268783073, 1.1162913422211793]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -228,6 +249,7 @@ targets:
   artifact: tool_p5
   kind: 3
   xyz: [11.158835226397587, 0.1001042054447912, 1.1162915708861432]
+  nominal_xyz: [11.158835256286917, 0.1001036801655486, 1.116291342221179]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -237,6 +259,7 @@ targets:
   artifact: tool_p5
   kind: 3
   xyz: [10.764090946379028, 0.9411481224267498, 1.3324215685854361]
+  nominal_xyz: [10.764091826813901, 0.9411486218965992, 1.332420645001938]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -246,6 +269,7 @@ targets:
   artifact: tool_p5
   kind: 3
   xyz: [11.227947105894751, 0.05425600403073516, 1.217750084652357]
+  nominal_xyz: [11.227947064875478, 0.05425503007721655, 1.2177508941800546]
   radius: 0.0127
   scan_ball: false
   igps_receiver: false
@@ -255,6 +279,7 @@ targets:
   artifact: tool_p5
   kind: 3
   xyz: [11.000000306516634, 0.49999944719442396, 1.199998697559102]
+  nominal_xyz: [11.0, 0.5, 1.2]
   radius: 0.0
   scan_ball: false
   igps_receiver: false
