@@ -115,7 +115,6 @@ def verify_and_report(out_dir, *, field_file, calib_file, field_report=None,
     'rows'}`` (mm where named)."""
     from lsmetro_ros.core.verify import chi2_test
     from lsmetro_ros.io.extrinsics import read_calibration, read_field
-    from lsmetro_ros.report import figures as fg
     from lsmetro_ros.report.writer import write_report
     from lsmetro_ros.verify import igps as ig
     from lsmetro_ros.verify import inspection as insp
@@ -249,29 +248,11 @@ def verify_and_report(out_dir, *, field_file, calib_file, field_report=None,
         f'- calibration: {calib_file} (method {cal.method})',
         f'- inspection: {inspection_bag}', f'- SSE run: {sse_bag}']) + '\n'))
 
-    def figures(d):
-        figs = []
-        sph = {f['feature_id']: (f['centre'], f['cov']) for f in feats}
-        gcps = {i: (np.asarray(x), np.asarray(c)) for i, (x, c) in fld.gcps.items()}
-        fg.layout(d / 'layout.png', stations=cm.station_poses(fld), gcps=gcps, spheres=sph,
-                  title='iGPS frame, monuments and key features')
-        figs.append(('layout.png', 'The iGPS frame origin, monuments and key features with '
-                     '2-sigma ellipses (magnified as printed)'))
-        if sse_res is not None:
-            rr = sse_res['results']['rows']
-            fg.error_bars(d / 'sse_errors.png', {'lsmetro': [
-                (f'{x["placement"]} {x["distance"]}', x['error_mm'] * 1e-3,
-                 None if x['sigma_mm'] is None else x['sigma_mm'] * 1e-3) for x in rr]},
-                limit_m=float(cfg['sse'].get('mpe_limit_mm', 0.2)) * 1e-3,
-                title='Sphere spacing errors through the iGPS chain (2-sigma bars)')
-            figs.append(('sse_errors.png', 'Sphere spacing error per distance'))
-        if matched:
-            fg.error_map(d / 'error_map.png', np.array([f['centre'] for f in matched]),
-                         np.array([np.linalg.norm(f['error']) for f in matched]),
-                         sigmas_m=np.array([np.sqrt(np.trace(f['cov'])) for f in matched]),
-                         title='Key-feature error against truth')
-            figs.append(('error_map.png', 'Key-feature errors over the component'))
-        return figs
+    figures = insp.report_figures(
+        fld, feats, sse_res, matched, cfg, layout_title='iGPS frame, monuments and key features',
+        layout_caption='The iGPS frame origin, monuments and key features with 2-sigma '
+                       'ellipses (magnified as printed)',
+        sse_title='Sphere spacing errors through the iGPS chain (2-sigma bars)')
 
     say(f'verify: writing the report to {out_dir}')
     write_report(out_dir, title='lsmetro iGPS cell: verification report', rows=rows,

@@ -162,7 +162,6 @@ def verify_and_report(out_dir, *, field_file, calib_file, inspection_bag=None,
     """
     from lsmetro_ros.core.verify import chi2_test, transfer_check
     from lsmetro_ros.io.extrinsics import read_calibration, read_field
-    from lsmetro_ros.report import figures as fg
     from lsmetro_ros.report.writer import write_report
     from lsmetro_ros.verify import acceptance as ac
     from lsmetro_ros.verify import rlshs
@@ -280,30 +279,11 @@ def verify_and_report(out_dir, *, field_file, calib_file, inspection_bag=None,
         f'- SSE run: {sse_bag or f"rlshs-sse simulated in memory, seed {sse_seed}"}']) +
         '\n'))
 
-    def figures(d):
-        figs = []
-        stations = cm.station_poses(fld)
-        gcps = {i: (np.asarray(x), np.asarray(c)) for i, (x, c) in fld.gcps.items()}
-        sph = {f['feature_id']: (f['centre'], f['cov']) for f in feats}
-        fg.layout(d / 'layout.png', stations=stations, gcps=gcps, spheres=sph,
-                  title='Field and key features')
-        figs.append(('layout.png', 'Stations, GCPs and key features with 2-sigma ellipses '
-                     '(magnified as printed)'))
-        if sse_res is not None:
-            rr = sse_res['results']['rows']
-            fg.error_bars(d / 'sse_errors.png', {'lsmetro': [
-                (f'{x["placement"]} {x["distance"]}', x['error_mm'] * 1e-3,
-                 None if x['sigma_mm'] is None else x['sigma_mm'] * 1e-3) for x in rr]},
-                limit_m=float(cfg['sse'].get('mpe_limit_mm', 0.2)) * 1e-3,
-                title='Sphere spacing errors (2-sigma bars), limit dashed')
-            figs.append(('sse_errors.png', 'Sphere spacing error per distance'))
-        if matched:
-            fg.error_map(d / 'error_map.png', np.array([f['centre'] for f in matched]),
-                         np.array([np.linalg.norm(f['error']) for f in matched]),
-                         sigmas_m=np.array([np.sqrt(np.trace(f['cov'])) for f in matched]),
-                         title='Key-feature error against truth')
-            figs.append(('error_map.png', 'Key-feature errors over the component'))
-        return figs
+    figures = report_figures(fld, feats, sse_res, matched, cfg,
+                             layout_title='Field and key features',
+                             layout_caption='Stations, GCPs and key features with 2-sigma '
+                                            'ellipses (magnified as printed)',
+                             sse_title='Sphere spacing errors (2-sigma bars), limit dashed')
 
     say(f'verify: writing the report to {out_dir}')
     write_report(out_dir, title='lsmetro inspection: verification report', rows=rows,
@@ -313,6 +293,38 @@ def verify_and_report(out_dir, *, field_file, calib_file, inspection_bag=None,
                         'features': cm._plain([{k: v for k, v in f.items()} for f in feats])})
     summary['rows'] = [r.as_json() for r in rows]
     return summary
+
+
+def report_figures(fld, feats, sse_res, matched, cfg, *, layout_title: str,
+                   layout_caption: str, sse_title: str):
+    """``figures(d)`` for report.writer.write_report: the layout of the field (stations or
+    the iGPS frame, GCPs or monuments) with the key features, the SSE error bars and the
+    key-feature error map, each when its data are there."""
+    from lsmetro_ros.report import figures as fg
+
+    def figures(d):
+        figs = []
+        gcps = {i: (np.asarray(x), np.asarray(c)) for i, (x, c) in fld.gcps.items()}
+        sph = {f['feature_id']: (f['centre'], f['cov']) for f in feats}
+        fg.layout(d / 'layout.png', stations=cm.station_poses(fld), gcps=gcps, spheres=sph,
+                  title=layout_title)
+        figs.append(('layout.png', layout_caption))
+        if sse_res is not None:
+            rr = sse_res['results']['rows']
+            fg.error_bars(d / 'sse_errors.png', {'lsmetro': [
+                (f'{x["placement"]} {x["distance"]}', x['error_mm'] * 1e-3,
+                 None if x['sigma_mm'] is None else x['sigma_mm'] * 1e-3) for x in rr]},
+                limit_m=float(cfg['sse'].get('mpe_limit_mm', 0.2)) * 1e-3, title=sse_title)
+            figs.append(('sse_errors.png', 'Sphere spacing error per distance'))
+        if matched:
+            fg.error_map(d / 'error_map.png', np.array([f['centre'] for f in matched]),
+                         np.array([np.linalg.norm(f['error']) for f in matched]),
+                         sigmas_m=np.array([np.sqrt(np.trace(f['cov'])) for f in matched]),
+                         title='Key-feature error against truth')
+            figs.append(('error_map.png', 'Key-feature errors over the component'))
+        return figs
+
+    return figures
 
 
 def _sse_table(r) -> str:
