@@ -531,6 +531,15 @@ def mnct_data_from_events(events, certificates: dict, *, min_inliers: int = 200,
     return data
 
 
+def _covariance_summary(cov) -> dict:
+    """The report's summary of a 6x6 calibration covariance: 1-sigma translation (mm, 3D)
+    and rotation (deg), and its condition number."""
+    ev = np.linalg.eigvalsh(cov)
+    return {'sigma_translation_mm': float(np.sqrt(np.trace(cov[:3, :3]))) * 1e3,
+            'sigma_rotation_deg': float(np.degrees(np.sqrt(np.trace(cov[3:, 3:])))),
+            'covariance_condition': float(ev[-1] / max(ev[0], 1e-300))}
+
+
 def scanner_model_from_certificates(certificates: dict) -> dict | None:
     """The scanner's published error model (``rig.scanner``: per-exposure strain and
     rigid sigmas), or None when the certificates do not give one (then the centres'
@@ -878,16 +887,13 @@ def calibrate_mnct(data: MnctData, method: str, *, truth: dict | None = None,
                                   f'(condition {cond:.3g} > {max_condition:.3g})')
     fn = {'conventional': _conventional, 'rlshs-mnct': _rlshs, 'lsmetro': _lsmetro}[method]
     res = fn(data)
-    ev = np.linalg.eigvalsh(res.cov)
     pe = paper_error(res)
     rep: dict[str, Any] = {
         'method': method,
         'calibration_error_mm': {'mean': pe['mean'] * 1e3, 'max': pe['max'] * 1e3,
                                  'per_position': [x * 1e3 for x in pe['per_position']]},
         'n_positions': len(data.positions),
-        'sigma_translation_mm': float(np.sqrt(np.trace(res.cov[:3, :3]))) * 1e3,
-        'sigma_rotation_deg': float(np.degrees(np.sqrt(np.trace(res.cov[3:, 3:])))),
-        'covariance_condition': float(ev[-1] / max(ev[0], 1e-300)),
+        **_covariance_summary(res.cov),
     }
     if truth is not None:
         X_true = np.asarray(truth['calibration']['T_ics_scanner'], float)
@@ -1328,15 +1334,12 @@ def calibrate_igps(data: IgpsData, method: str, *, truth: dict | None = None) ->
                          "iGPS run", method)
     res = fn[method](data)
     pe = igps_paper_error(data, res.T_ics_scanner)
-    ev = np.linalg.eigvalsh(res.cov)
     rep: dict[str, Any] = {
         'method': method,
         'calibration_error_mm': {'mean': pe['mean'] * 1e3, 'max': pe['max'] * 1e3,
                                  'per_dwell': [x * 1e3 for x in pe['per_dwell']]},
         'n_positions': len(data.dwells),
-        'sigma_translation_mm': float(np.sqrt(np.trace(res.cov[:3, :3]))) * 1e3,
-        'sigma_rotation_deg': float(np.degrees(np.sqrt(np.trace(res.cov[3:, 3:])))),
-        'covariance_condition': float(ev[-1] / max(ev[0], 1e-300)),
+        **_covariance_summary(res.cov),
         'sensor_frame': f'{data.frame_points}-point',
     }
     if truth is not None:

@@ -126,6 +126,18 @@ def alignment(events, *, epochs_per_point: int = 10) -> dict[str, Any]:
     return out
 
 
+def _fit_cloud(payload, radius: float, sigma) -> list:
+    """The spheres of ``radius`` (known) fitted in one /scanner/points payload ([] if none)."""
+    from lsmetro_ros.core.sphere_fit import fit_spheres
+    from lsmetro_ros.verify.centres import _cloud_xyz
+
+    try:
+        return fit_spheres(_cloud_xyz(payload), nominal_radius=radius, known_radius=True,
+                           sigma=sigma)
+    except DegenerateError:
+        return []
+
+
 def sphere_errors(cell, events, *, T_tracker_igps, T_ics_scanner, sphere_id: int = 601,
                   sigma: float | None = 1.0e-5, max_gap_ns: int = 200_000_000,
                   pose_mode: str = 'nearest'):
@@ -135,7 +147,7 @@ def sphere_errors(cell, events, *, T_tracker_igps, T_ics_scanner, sphere_id: int
     covariance-weighted fusion of every epoch while the robot rested (lsmetro).
     Returns the (K,) 3D errors (m) of the scans that saw ``sphere_id``.
     """
-    from lsmetro_ros.core.sphere_fit import fit_probed_sphere, fit_spheres
+    from lsmetro_ros.core.sphere_fit import fit_probed_sphere
     from lsmetro_ros.verify import centres as ce
 
     cert = cell.certificates()
@@ -155,11 +167,8 @@ def sphere_errors(cell, events, *, T_tracker_igps, T_ics_scanner, sphere_id: int
         k = int(np.argmin(np.abs(pt - t))) if len(pt) else -1
         if k < 0 or abs(pt[k] - t) > max_gap_ns:
             continue
-        c = p['cloud']
-        xyz = np.stack([c['x'], c['y'], c['z']], axis=1).astype(np.float64)
-        try:
-            fits = fit_spheres(xyz, nominal_radius=radius, known_radius=True, sigma=sigma)
-        except DegenerateError:
+        fits = _fit_cloud(p, radius, sigma)
+        if not fits:
             continue
         T_ig_ics = np.asarray(poses[k][1]['T'])
         if pose_mode == 'dwell':
@@ -211,7 +220,6 @@ def unit_observations_modes(events, *, radius: float, pose_modes=('nearest', 'dw
                             sigma: float | None = 1.0e-5, max_gap_ns: int = 200_000_000
                             ) -> dict[str, list]:
     """:func:`unit_observations` for several pose modes from one pass of sphere fits."""
-    from lsmetro_ros.core.sphere_fit import fit_spheres
     from lsmetro_ros.verify import centres as ce
 
     evs = [(e.t_ns, e.topic, e.payload) for e in events]
@@ -225,11 +233,8 @@ def unit_observations_modes(events, *, radius: float, pose_modes=('nearest', 'dw
         T_ig = {m: _sensor_pose_at(events, poses, t, m, max_gap_ns, rest) for m in pose_modes}
         if any(T is None for T in T_ig.values()):
             continue
-        c = p['cloud']
-        xyz = np.stack([c['x'], c['y'], c['z']], axis=1).astype(np.float64)
-        try:
-            fits = fit_spheres(xyz, nominal_radius=radius, known_radius=True, sigma=sigma)
-        except DegenerateError:
+        fits = _fit_cloud(p, radius, sigma)
+        if not fits:
             continue
         vp = str(info.get(p.get('scan_id'), {}).get('viewpoint', ''))
         for m in pose_modes:
