@@ -210,8 +210,7 @@ def build_bag(bag, out, *, report=None, bars=None, scenario=None, truth=True,
               sigma_scale=1.0, progress=None, **options) -> dict:
     """Build the field of ``bag`` into ``out`` (and ``report``); returns the report."""
     from lsmetro_ros.core.fieldbuild import build_field, truth_from_dict
-    from lsmetro_ros.io.extrinsics import write_field
-    from lsmetro_ros.io.fileio import load_yaml, provenance, write_json_atomic
+    from lsmetro_ros.io.fileio import load_yaml, provenance
 
     say = progress or (lambda s: None)
     say(f'reading {bag}')
@@ -232,15 +231,8 @@ def build_bag(bag, out, *, report=None, bars=None, scenario=None, truth=True,
     prov['bar_calibration'] = cal_src
     prov['options'] = {k: v for k, v in options.items()}
     prov['sigma_scale'] = sigma_scale
-    write_field(out, field_from_build(fbr, prov))
-    say(f'wrote {out}')
-    rep = dict(fbr.report)
-    rep['provenance'] = prov
-    rep['field_file'] = str(out)
-    if report:
-        write_json_atomic(report, rep)
-        say(f'wrote {report}')
-    return rep
+    return _write_outputs(out, field_from_build(fbr, prov), dict(fbr.report), prov, report,
+                          say)
 
 
 def _progress(quiet=False):
@@ -282,8 +274,8 @@ def align_igps_bag(bag, out, *, report=None, epochs_per_point: int = 10, truth: 
     from lsmetro_ros.core.fieldbuild import rows_from_payloads
     from lsmetro_ros.core.se3 import boxminus, invert, rotation_angle, transform_points
     from lsmetro_ros.io.bag import read_payloads
-    from lsmetro_ros.io.extrinsics import Field, Station, write_field
-    from lsmetro_ros.io.fileio import load_yaml, provenance, write_json_atomic
+    from lsmetro_ros.io.extrinsics import Field, Station
+    from lsmetro_ros.io.fileio import load_yaml, provenance
 
     say = progress or (lambda s: None)
     bag = Path(bag)
@@ -349,6 +341,15 @@ def align_igps_bag(bag, out, *, report=None, epochs_per_point: int = 10, truth: 
                 extra={'covariance_scale': 'a priori x max(1, variance_factor) = '
                                            f'{al.covariance_scale:.3f}',
                        'gcps_are': 'the monuments (tracker SMR positions, fused)'})
+    return _write_outputs(out, fld, rep, prov, report, say)
+
+
+def _write_outputs(out, fld, rep: dict, prov: dict, report, say) -> dict:
+    """Write the field file and (if asked) the report JSON with its provenance; returns the
+    report."""
+    from lsmetro_ros.io.extrinsics import write_field
+    from lsmetro_ros.io.fileio import write_json_atomic
+
     write_field(out, fld)
     say(f'wrote {out}')
     rep['provenance'] = prov
