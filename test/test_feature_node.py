@@ -84,3 +84,4 @@ def test_feature_node_fuses_over_dds():
         assert arr['cov_xx'][0] > 0
     finally:
         rclpy.try_shutdown(context=ctx)
+        ctx.destroy()      # the participant too: no transient-local history left behind

@@ -70,6 +70,7 @@ def test_field_builder_from_a_bag_publishes_latched(tmp_path):
         assert (tmp_path / 'r.json').exists()
     finally:
         rclpy.try_shutdown(context=ctx)
+        ctx.destroy()      # the participant too: no transient-local history left behind
 
 
 def test_field_builder_live_builds_when_the_survey_is_complete(tmp_path):
@@ -94,6 +95,7 @@ def test_field_builder_live_builds_when_the_survey_is_complete(tmp_path):
     out = tmp_path / 'live.yaml'
     ctx = Context()
     rclpy.init(context=ctx)
+    node = io = None
     try:
         node = FieldBuilder(context=ctx, parameter_overrides=[
             Parameter('use_sim_time', value=False), Parameter('field_file', value=str(out)),
@@ -114,4 +116,11 @@ def test_field_builder_live_builds_when_the_survey_is_complete(tmp_path):
         _spin_until(ex, lambda: len(got) == 3, timeout=30)
         assert out.exists() and len(got['/field/stations'].poses) == 3
     finally:
+        # destroy the publisher's participant, not only shut the context down: its
+        # transient-local history otherwise lives on in this worker process and reaches a
+        # later test's recorder on the same domain (3 extra /tracker/measurements)
+        for n in (io, node):
+            if n is not None:
+                n.destroy_node()
         rclpy.try_shutdown(context=ctx)
+        ctx.destroy()
