@@ -156,6 +156,49 @@ def test_compiled_loop_equals_numpy_loop(layout, precision, path):
     assert not _transform(tr, path, memoryview(raw)[h.data_offset:], out, h.n_points, _T(5))
 
 
+@pytest.mark.parametrize('threads', [2, 3])
+def test_threaded_loop_equals_one_thread(threads):
+    """The chunks shared by the caller and the helper threads give the same bytes as one
+    thread; a NaN in any chunk (the last, short one included) is reported; a helper's
+    exception reaches the caller."""
+    from lsmetro_ros.core import _affine_jit as J
+
+    if not J.warm_up():
+        pytest.skip(f'no compiled kernel: {J.status()}')
+    n, chunk = 10_007, 1000          # 11 chunks, the last one of 7 points
+    a = _cloud(n, extra=True)
+    raw = np.frombuffer(a.tobytes(), dtype=np.uint8)
+    step = a.dtype.itemsize
+    xs = [np.ndarray((n,), '<f4', raw, a.dtype.fields[c][1], (step,)) for c in 'xyz']
+    src = np.ndarray((n, 1), '<u4', raw, a.dtype.fields['intensity'][1], (step, 4))
+    M = _T(5)[:3]
+    outs, before = {}, J.threads()
+    try:
+        for k in (1, threads):
+            J.set_threads(k)
+            buf = np.zeros(n * 28, dtype=np.uint8)
+            out = np.ndarray((n, 3), '<f8', buf, 0, (28, 8))
+            dst = np.ndarray((n, 1), '<u4', buf, 24, (28, 4))
+            assert J.affine_into(*xs, M, out, src, dst, chunk=chunk)
+            outs[k] = buf
+        np.testing.assert_array_equal(outs[1], outs[threads])
+        for bad in (0, 5500, n - 1):
+            b = a.copy()
+            b['y'][bad] = np.nan
+            rb = np.frombuffer(b.tobytes(), dtype=np.uint8)
+            bx = [np.ndarray((n,), '<f4', rb, a.dtype.fields[c][1], (step,)) for c in 'xyz']
+            assert not J.affine_into(*bx, M, out, chunk=chunk)
+        with pytest.raises(ValueError, match='helper'):
+            def boom(c):
+                if c == 7:
+                    raise ValueError('helper chunk failed')
+                return True
+            J._POOL.resize(threads - 1)
+            J._POOL.run(boom, 11, threads - 1)
+    finally:
+        J.set_threads(before)
+
+
 def test_point_covariance_fields_match_se3_and_monte_carlo():
     rng = np.random.default_rng(3)
     a = _cloud(2000, extra=False)

@@ -26,4 +26,4 @@
     diagnostics_period_s: 1.0         # s
     reload_check_period_s: 1.0        # s, file replacement check (0 = never)
     depth: 10                         # reliable keep-last depth of the cloud topics
-    compute_threads: 1                # threads of the compiled point loop (0 = all cores)
+    compute_threads: 2                # threads of the compiled point loop (0 = one per core)

@@ -43,6 +43,8 @@ def add_arguments(parser) -> None:
     parser.add_argument('--uncertainty', default='none', choices=['none', 'sigma', 'covariance'])
     parser.add_argument('--transport', default='default',
                         help="default | builtin | shm | large_data | PATH.xml")
+    parser.add_argument('--compute-threads', type=int, default=None,
+                        help="the globalizer's compute_threads (default: the node's default)")
     parser.add_argument('--skip-dds', action='store_true', help='core timings only')
     parser.add_argument('--no-malloc-tuning', action='store_true',
                         help='run the DDS processes with LSMETRO_MALLOC_TUNING=0')
@@ -98,11 +100,15 @@ def _interleaved_medians(fns: dict, repeat: int) -> dict:
     return {k: float(np.median(v)) for k, v in ts.items()}
 
 
-def core_timings(n: int, *, repeat: int = 9, uncertainty: str = 'none') -> dict:
-    """The three in-process timings (points per second) on one cloud of ``n`` points."""
+def core_timings(n: int, *, repeat: int = 9, uncertainty: str = 'none',
+                 threads: int | None = None) -> dict:
+    """The three in-process timings (points per second) on one cloud of ``n`` points, the
+    core on ``threads`` threads (default: the globalizer's ``compute_threads`` default)."""
     from lsmetro_ros.core import _affine_jit
     from lsmetro_ros.core import globalize as G
+    from lsmetro_ros.nodes.globalizer import DEFAULTS
 
+    _affine_jit.set_threads(DEFAULTS['compute_threads'] if threads is None else threads)
     _affine_jit.warm_up()
     pts = make_cloud(n)
     raw = bytes(cloud_cdr(pts, stamp_ns=123 * NS))
@@ -156,6 +162,15 @@ def core_timings(n: int, *, repeat: int = 9, uncertainty: str = 'none') -> dict:
             **_kernel_info(uncertainty)}
 
 
+def _fast_publish_available() -> bool:
+    """Whether the DDS processes publish through nodes/_serialized's direct rcl path."""
+    import rclpy  # noqa: F401 - librcl loaded as in the nodes
+
+    from lsmetro_ros.nodes._serialized import fast_path
+
+    return fast_path()
+
+
 def _kernel_info(uncertainty: str) -> dict:
     """Which point loop the core ran (core/_affine_jit.py: numba on all cores, or numpy)."""
     from lsmetro_ros.core import _affine_jit
@@ -166,13 +181,14 @@ def _kernel_info(uncertainty: str) -> dict:
             f'numpy (uncertainty {uncertainty})', 'core_threads': 1}
 
 
-def _core_in_subprocess(n: int, repeat: int, uncertainty: str) -> dict:
+def _core_in_subprocess(n: int, repeat: int, uncertainty: str, threads: int | None) -> dict:
     """:func:`core_timings` in a fresh process with one BLAS thread (as the node runs), for
     the core and the numpy baseline alike."""
     env = {**os.environ, 'OPENBLAS_NUM_THREADS': '1'}
     r = subprocess.run([sys.executable, '-m', 'lsmetro_ros.bench.globalizer', '--role', 'core',
                         '--points', str(n), '--repeat', str(repeat), '--uncertainty',
-                        uncertainty], env=env, capture_output=True, text=True, check=False)
+                        uncertainty] + ([] if threads is None else ['--threads', str(threads)]),
+                       env=env, capture_output=True, text=True, check=False)
     if r.returncode != 0:
         raise RuntimeError(f'core timings failed: {r.stderr[-2000:]}')
     return json.loads(r.stdout.strip().splitlines()[-1])
@@ -228,6 +244,8 @@ def _dds_run(kind: str, args, tmp: Path, env: dict) -> dict:
                '-p', f'calibration_file:={calib}', '-p', f'field_file:={field}',
                '-p', 'use_sim_time:=false', '-p', f'uncertainty:={args.uncertainty}',
                '-p', 'reload_check_period_s:=0.0']
+        if args.compute_threads is not None:
+            mid += ['-p', f'compute_threads:={args.compute_threads}']
     else:
         mid = [py, '-m', 'lsmetro_ros.nodes.relay', '--ros-args',
                '-p', f'output_topic:={out_topic}']
@@ -301,7 +319,7 @@ def run(args) -> dict:
     n = int(args.points)
     out = {'points': n}
     print(f'bench globalizer: core timings, {n} points', file=sys.stderr)
-    core = _core_in_subprocess(n, args.repeat, args.uncertainty)
+    core = _core_in_subprocess(n, args.repeat, args.uncertainty, args.compute_threads)
     out.update({k: core[k] for k in ('core_points_per_s', 'numpy_baseline_points_per_s',
                                      'memcpy_points_per_s')})
     if args.skip_dds:
@@ -332,6 +350,9 @@ def run(args) -> dict:
         })
     out.update({'core_vs_numpy': core['core_vs_numpy'], 'core_vs_memcpy': core['core_vs_memcpy'],
                 'core_ms': core['core_ms'], 'core_max_abs_diff_m': core['core_max_abs_diff_m'],
+                'core_kernel': core.get('core_kernel'), 'core_threads': core.get('core_threads'),
+                'publish_path': 'rcl (buffer handed to rcl_publish_serialized_message)'
+                if _fast_publish_available() else 'rclpy publish_raw',
                 'blas_threads': 1, 'load_average_1min': os.getloadavg()[0],
                 'rate_hz': args.rate, 'clouds': args.clouds, 'transport': args.transport,
                 'malloc_tuning': not args.no_malloc_tuning,
@@ -462,10 +483,12 @@ if __name__ == '__main__':
     ap.add_argument('--topic', default='/global/points')
     ap.add_argument('--repeat', type=int, default=15)
     ap.add_argument('--uncertainty', default='none')
+    ap.add_argument('--threads', type=int, default=None)
     ap.add_argument('--timeout', type=float, default=120.0)
     ap.add_argument('--result')
     ns = ap.parse_args()
     if ns.role == 'core':
-        print(json.dumps(core_timings(ns.points, repeat=ns.repeat, uncertainty=ns.uncertainty)))
+        print(json.dumps(core_timings(ns.points, repeat=ns.repeat, uncertainty=ns.uncertainty,
+                                      threads=ns.threads)))
         sys.exit(0)
     sys.exit(_pub_main(ns) if ns.role == 'pub' else _sub_main(ns))

@@ -20,6 +20,7 @@ import os
 # The transform's matrix products are small (3x4 by 4 x 16k): BLAS threads only spin against
 # the DDS processes on a small machine. Before numpy loads; a user setting wins.
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+import struct
 import time
 from pathlib import Path
 
@@ -29,6 +30,7 @@ from rclpy.node import Node
 from lsmetro_ros.core import globalize as G
 from lsmetro_ros.errors import LsmetroError
 from lsmetro_ros.nodes import _common as C
+from lsmetro_ros.nodes._serialized import publish_serialized  # noqa: F401 - re-exported
 
 DEFAULTS = {
     'calibration_file': '',
@@ -55,7 +57,7 @@ DEFAULTS = {
     'diagnostics_period_s': 1.0,
     'reload_check_period_s': 1.0,
     'depth': 10,
-    'compute_threads': 1,
+    'compute_threads': 2,
 }
 _PRECISION = {'float64': 'f8', 'float32': 'f4'}
 
@@ -132,19 +134,6 @@ def _file_key(path: str):
     return (st.st_ino, st.st_mtime_ns, st.st_size)
 
 
-def publish_serialized(pub, data) -> None:
-    """Publish serialised CDR ``data`` (bytes or bytearray) without a bytes copy if rclpy
-    accepts the buffer (its C++ side copies it anyway)."""
-    if isinstance(data, bytes):
-        pub.publish(data)
-        return
-    try:
-        with pub.handle:
-            pub.handle.publish_raw(data)
-    except TypeError:
-        pub.publish(bytes(data))
-
-
 class GlobalizerNode(Node):
     """Raw clouds + poses -> :class:`lsmetro_ros.core.globalize.Globalizer` -> serialised
     world-frame clouds."""
@@ -167,6 +156,7 @@ class GlobalizerNode(Node):
         self._last_log = 0.0
         self._unlogged: dict[str, int] = {}
         self._timing = bool(os.environ.get('LSMETRO_GLOBALIZER_TIMING'))
+        self._arrival = (float('nan'), time.perf_counter())
         depth = int(p['depth'])
         self.pub = self.create_publisher(PointCloud2, p['output_topic'], C.qos_subscriber(depth))
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, p['pose_output_topic'],
@@ -253,8 +243,11 @@ class GlobalizerNode(Node):
         v['transform_ms'] = round(self.core.last_process_s * 1e3, 2)
         v['publish_ms'] = round(publish_ms, 2)
         if self._timing:
-            self.get_logger().info(f'cloud {out.stamp_ns}: transform {v["transform_ms"]} ms, '
-                                   f'publish {v["publish_ms"]} ms')
+            age, t_in = self._arrival
+            self.get_logger().info(f'cloud {out.stamp_ns}: received {age:.1f} ms after its '
+                                   f'stamp, transform {v["transform_ms"]} ms, publish '
+                                   f'{v["publish_ms"]} ms, done '
+                                   f'{(time.perf_counter() - t_in) * 1e3:.1f} ms after receipt')
 
     # --- inputs ---------------------------------------------------------------------------
 
@@ -277,6 +270,9 @@ class GlobalizerNode(Node):
         self.core.add_pose(stamp_ns, frame, position, q_xyzw, cov)
 
     def _on_cloud(self, raw: bytes) -> None:
+        if self._timing:   # wall clock - stamp: meaningful for live wall-clock stamps only
+            sec, nsec = struct.unpack_from('<iI', raw, 4)
+            self._arrival = ((time.time_ns() - sec * 10**9 - nsec) / 1e6, time.perf_counter())
         self.core.add_cloud(raw, t_arrival=time.monotonic())
 
     def _expire(self) -> None:

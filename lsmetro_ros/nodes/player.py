@@ -37,6 +37,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from lsmetro_ros.nodes import _common as C
+from lsmetro_ros.nodes._serialized import publish_serialized
 
 _NS = 1_000_000_000
 
@@ -148,7 +149,7 @@ class PlayerNode(Node):
                         return
                     self._publish_clock(shift + t_ns)
                     pub = self._publisher(topic, msgtype)
-                    pub.publish(data if shift == 0 else _restamp(msgtype, data, shift))
+                    publish_serialized(pub, data if shift == 0 else _restamp(msgtype, data, shift))
                     self.published += 1
                     t_last = t_ns
                 self.laps += 1

@@ -19,6 +19,7 @@ from rclpy.node import Node
 
 from lsmetro_ros.io.messages import message_class
 from lsmetro_ros.nodes import _common as C
+from lsmetro_ros.nodes._serialized import publish_serialized
 
 
 class RelayNode(Node):
@@ -36,7 +37,7 @@ class RelayNode(Node):
         self.create_subscription(cls, p['input_topic'], self._on_msg, qos, raw=True)
 
     def _on_msg(self, raw: bytes) -> None:
-        self.pub.publish(raw)
+        publish_serialized(self.pub, raw)
         self.count += 1
 
 

@@ -1,0 +1,60 @@
+"""nodes/_serialized.publish_serialized: the buffer handed to rcl arrives byte for byte, from
+bytes, bytearray and numpy buffers alike, and the rclpy fallback gives the same message."""
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rclpy')
+
+
+def _spin_until(ex, cond, timeout=20.0):
+    end = time.monotonic() + timeout
+    while not cond() and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    return cond()
+
+
+def test_serialized_publish_arrives_byte_for_byte(monkeypatch):
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import PointCloud2
+
+    from lsmetro_ros.bench.globalizer import cloud_cdr, make_cloud
+    from lsmetro_ros.nodes import _common as C
+    from lsmetro_ros.nodes import _serialized as S
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        node = Node('serialized_publish_test', context=ctx)
+        got = []
+        node.create_subscription(PointCloud2, '/test/serialized', got.append,
+                                 C.qos_subscriber(10), raw=True)
+        pub = node.create_publisher(PointCloud2, '/test/serialized', C.qos_subscriber(10))
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        assert _spin_until(ex, lambda: pub.get_subscription_count() >= 1)
+        assert S.fast_path(), S._STATE['error']
+        msgs = [cloud_cdr(make_cloud(n, seed=n), stamp_ns=n * 1000 + 7) for n in (1, 5000, 70_000)]
+        sent = [bytes(msgs[0]), msgs[1], np.frombuffer(msgs[2], dtype=np.uint8)]
+        for m in sent:
+            S.publish_serialized(pub, m)
+        assert _spin_until(ex, lambda: len(got) == 3)
+        for m, g in zip(sent, got, strict=True):
+            assert bytes(g) == bytes(m)
+        assert deserialize_message(got[1], PointCloud2).width == 5000
+        # the rclpy path (LSMETRO_FAST_PUBLISH=0) gives the same bytes
+        monkeypatch.setattr(S, '_STATE', {'tried': False, 'lib': None, 'alloc': None,
+                                          'error': ''})
+        monkeypatch.setenv('LSMETRO_FAST_PUBLISH', '0')
+        assert not S.fast_path()
+        S.publish_serialized(pub, msgs[1])
+        assert _spin_until(ex, lambda: len(got) == 4)
+        assert bytes(got[3]) == bytes(msgs[1])
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        ctx.destroy()
