@@ -1,5 +1,6 @@
-"""nodes/_serialized.publish_serialized: the buffer handed to rcl arrives byte for byte, from
-bytes, bytearray and numpy buffers alike, and the rclpy fallback gives the same message."""
+"""nodes/_serialized: the buffer handed to rcl arrives byte for byte, from bytes, bytearray
+and numpy buffers alike; the in-place take gives the same bytes as rclpy's raw take (as a
+memoryview that outlives the next take); the rclpy fallback gives the same message."""
 import time
 
 import numpy as np
@@ -31,21 +32,26 @@ def test_serialized_publish_arrives_byte_for_byte(monkeypatch):
     rclpy.init(context=ctx)
     try:
         node = Node('serialized_publish_test', context=ctx)
-        got = []
+        got, in_place = [], []
         node.create_subscription(PointCloud2, '/test/serialized', got.append,
                                  C.qos_subscriber(10), raw=True)
+        S.take_in_place(node.create_subscription(PointCloud2, '/test/serialized',
+                                                 in_place.append, C.qos_subscriber(10),
+                                                 raw=True))
         pub = node.create_publisher(PointCloud2, '/test/serialized', C.qos_subscriber(10))
-        ex = SingleThreadedExecutor(context=ctx)
+        ex = S.serialized_take_executor(context=ctx)
+        assert isinstance(ex, SingleThreadedExecutor)
         ex.add_node(node)
-        assert _spin_until(ex, lambda: pub.get_subscription_count() >= 1)
+        assert _spin_until(ex, lambda: pub.get_subscription_count() >= 2)
         assert S.fast_path(), S._STATE['error']
         msgs = [cloud_cdr(make_cloud(n, seed=n), stamp_ns=n * 1000 + 7) for n in (1, 5000, 70_000)]
         sent = [bytes(msgs[0]), msgs[1], np.frombuffer(msgs[2], dtype=np.uint8)]
         for m in sent:
             S.publish_serialized(pub, m)
-        assert _spin_until(ex, lambda: len(got) == 3)
-        for m, g in zip(sent, got, strict=True):
-            assert bytes(g) == bytes(m)
+        assert _spin_until(ex, lambda: len(got) == 3 and len(in_place) == 3)
+        for m, g, v in zip(sent, got, in_place, strict=True):
+            assert isinstance(g, bytes) and isinstance(v, memoryview)
+            assert bytes(g) == bytes(m) == bytes(v)
         assert deserialize_message(got[1], PointCloud2).width == 5000
         # the rclpy path (LSMETRO_FAST_PUBLISH=0) gives the same bytes
         monkeypatch.setattr(S, '_STATE', {'tried': False, 'lib': None, 'alloc': None,

@@ -45,6 +45,10 @@ def add_arguments(parser) -> None:
                         help="default | builtin | shm | large_data | PATH.xml")
     parser.add_argument('--compute-threads', type=int, default=None,
                         help="the globalizer's compute_threads (default: the node's default)")
+    parser.add_argument('--precision', default='float64', choices=['float64', 'float32'],
+                        help="the globalizer's output_precision in the DDS run (float32: an "
+                             "output as big as the input, to separate the transform's cost "
+                             "from the bigger message's)")
     parser.add_argument('--skip-dds', action='store_true', help='core timings only')
     parser.add_argument('--no-malloc-tuning', action='store_true',
                         help='run the DDS processes with LSMETRO_MALLOC_TUNING=0')
@@ -246,6 +250,8 @@ def _dds_run(kind: str, args, tmp: Path, env: dict) -> dict:
                '-p', 'reload_check_period_s:=0.0']
         if args.compute_threads is not None:
             mid += ['-p', f'compute_threads:={args.compute_threads}']
+        if args.precision != 'float64':
+            mid += ['-p', f'output_precision:={args.precision}']
     else:
         mid = [py, '-m', 'lsmetro_ros.nodes.relay', '--ros-args',
                '-p', f'output_topic:={out_topic}']
@@ -356,7 +362,7 @@ def run(args) -> dict:
                 'blas_threads': 1, 'load_average_1min': os.getloadavg()[0],
                 'rate_hz': args.rate, 'clouds': args.clouds, 'transport': args.transport,
                 'malloc_tuning': not args.no_malloc_tuning,
-                'uncertainty': args.uncertainty})
+                'uncertainty': args.uncertainty, 'output_precision': args.precision})
     return out
 
 
@@ -427,11 +433,14 @@ def _sub_main(a) -> int:
     from sensor_msgs.msg import PointCloud2
 
     from lsmetro_ros.nodes import _common as C
+    from lsmetro_ros.nodes._serialized import serialized_take_executor, take_in_place
     from lsmetro_ros.nodes.globalizer import apply_dds_profile
 
     apply_dds_profile()
     rclpy.init()
     node = rclpy.create_node('bench_subscriber')
+    ex = serialized_take_executor()
+    ex.add_node(node)
     recv, lat, sizes = [], [], []
 
     def on_msg(raw):
@@ -441,7 +450,9 @@ def _sub_main(a) -> int:
         lat.append(now - (sec * NS + nsec))
         sizes.append(len(raw))
 
-    node.create_subscription(PointCloud2, a.topic, on_msg, C.qos_subscriber(10), raw=True)
+    # the package's in-place raw take, as the relay and globalizer nodes use
+    take_in_place(node.create_subscription(PointCloud2, a.topic, on_msg, C.qos_subscriber(10),
+                                           raw=True))
     diag = {}
 
     def on_diag(msg):
@@ -457,14 +468,14 @@ def _sub_main(a) -> int:
     idle_end, last = deadline, 0
     try:
         while time.monotonic() < min(deadline, idle_end) and len(recv) < a.clouds:
-            rclpy.spin_once(node, timeout_sec=0.1)
+            ex.spin_once(timeout_sec=0.1)
             if len(recv) != last:     # after the first cloud, stop 5 s after the last one
                 last = len(recv)
                 idle_end = time.monotonic() + 5.0 + 2.0 / a.rate
     finally:
         end = time.monotonic() + 1.5     # the globalizer's last diagnostics (1 s period)
         while time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.1)
+            ex.spin_once(timeout_sec=0.1)
         Path(a.result).write_text(json.dumps({'receive_ns': recv, 'latency_ns': lat,
                                               'bytes': sizes, 'diagnostics': diag}))
         node.destroy_node()

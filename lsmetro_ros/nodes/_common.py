@@ -296,9 +296,9 @@ def run_node(node_cls, args=None) -> int:
         # the executor first, in the instant after init: a signal that shut the context
         # down while rclpy.spin was building its executor left one without its SIGINT guard
         # condition, whose __del__ then printed a traceback
-        from rclpy.executors import SingleThreadedExecutor
+        from lsmetro_ros.nodes._serialized import serialized_take_executor
 
-        executor = SingleThreadedExecutor()
+        executor = serialized_take_executor()     # rclpy's, plus in-place raw takes
         node = node_cls()
         spin_until_shutdown(node, executor)
     except LsmetroError as e:

@@ -1,4 +1,4 @@
-"""Publishing serialised CDR bytes with one copy fewer than rclpy's ``publish_raw``.
+"""Serialised CDR messages in and out with one copy fewer than rclpy's raw paths.
 
 rclpy's ``Publisher.publish_raw`` takes a ``std::string``: pybind11 copies the Python buffer
 into it, then the RMW copies it again into its own sample (and Fast DDS's shared-memory
@@ -8,9 +8,16 @@ the buffer itself instead: ``rcl_publish_serialized_message`` through ctypes on 
 ``librcl`` that rclpy loaded, with the publisher's own ``rcl_publisher_t`` (rclpy exposes its
 address as ``Publisher.handle.pointer``). ctypes releases the GIL for the call, as rclpy does.
 
-If that is not possible (another platform, a library not found, an rcl error) it falls back
-to rclpy's path, so the result is the same message either way; :func:`fast_path` says which
-one is in use.
+Taking is the mirror image: rclpy's raw take copies the RMW's serialised message into a
+Python ``bytes``. :func:`take_serialized` lets rcl write into a buffer that Python then
+views in place (a ``memoryview``; the buffer is freed with its last view), and
+:func:`serialized_take_executor` uses it for the subscriptions marked by
+:func:`take_in_place`. Their callbacks get a ``memoryview`` instead of ``bytes`` (both are
+bytes-like; under another executor they get ``bytes``).
+
+If that is not possible (another platform, a library not found, an rcl error) both fall
+back to rclpy's path, so the result is the same message either way; :func:`fast_path` says
+which one is in use.
 """
 from __future__ import annotations
 
@@ -64,7 +71,15 @@ def _load() -> None:
         fn = rcl.rcl_publish_serialized_message
         fn.argtypes = [ctypes.c_void_p, ctypes.POINTER(_SerializedMessage), ctypes.c_void_p]
         fn.restype = ctypes.c_int
+        take = rcl.rcl_take_serialized_message
+        take.argtypes = [ctypes.c_void_p, ctypes.POINTER(_SerializedMessage), ctypes.c_void_p,
+                         ctypes.c_void_p]
+        take.restype = ctypes.c_int
+        fini = rcutils.rcutils_uint8_array_fini
+        fini.argtypes = [ctypes.POINTER(_SerializedMessage)]
+        fini.restype = ctypes.c_int
         _STATE['alloc'] = rcutils.rcutils_get_default_allocator()
+        _STATE.update(take=take, fini=fini)
         _STATE['lib'] = fn
     except (OSError, AttributeError, ImportError) as e:
         _STATE['error'] = f'{type(e).__name__}: {e}'
@@ -96,3 +111,82 @@ def publish_serialized(pub, data) -> None:
             pub.handle.publish_raw(data)
     except TypeError:
         pub.publish(bytes(data))
+
+
+# rcl_ret_t of a take that found nothing (rcl/types.h)
+_RCL_RET_SUBSCRIPTION_TAKE_FAILED = 401
+
+
+class _Owned:
+    """Frees an rcl-allocated serialised message when the last view of it goes."""
+
+    __slots__ = ('msg', 'fini')
+
+    def __init__(self, msg, fini):
+        self.msg, self.fini = msg, fini
+
+    def __del__(self):
+        if self.msg.buffer:
+            self.fini(ctypes.byref(self.msg))
+
+
+def take_serialized(subscription_pointer: int):
+    """Take one serialised message from the ``rcl_subscription_t`` at ``subscription_pointer``
+    into an rcl-allocated buffer: a read-write ``memoryview`` of it, or None if nothing was
+    waiting. Raises RuntimeError on an rcl error."""
+    msg = _SerializedMessage(None, 0, 0, _STATE['alloc'])
+    rc = _STATE['take'](subscription_pointer, ctypes.byref(msg), None, None)
+    owner = _Owned(msg, _STATE['fini'])
+    if rc == _RCL_RET_SUBSCRIPTION_TAKE_FAILED:
+        return None
+    if rc != 0:
+        raise RuntimeError(f'rcl_take_serialized_message failed ({rc})')
+    arr = (ctypes.c_uint8 * msg.buffer_length).from_address(msg.buffer)
+    arr._owner = owner              # the buffer lives as long as a view of it
+    return memoryview(arr).cast('B')
+
+
+def take_in_place(subscription):
+    """Mark a ``raw=True`` rclpy subscription for the in-place take of
+    :func:`serialized_take_executor`; returns it."""
+    subscription._lsmetro_take_in_place = True
+    return subscription
+
+
+def serialized_take_executor(**kwargs):
+    """An executor for nodes with :func:`take_in_place` subscriptions: rclpy's
+    ``SingleThreadedExecutor`` whose take of such a subscription goes through
+    :func:`take_serialized` (rclpy's own take for the others, and for all where the fast
+    path is not available)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    cls = _executor_class() if fast_path() else SingleThreadedExecutor
+    return cls(**kwargs)
+
+
+def _executor_class():
+    """The executor class (built on first use: rclpy is imported only then)."""
+    if 'executor_cls' in _STATE:
+        return _STATE['executor_cls']
+    from rclpy.exceptions import InvalidHandle
+    from rclpy.executors import SingleThreadedExecutor, await_or_execute
+
+    class _SerializedTakeExecutor(SingleThreadedExecutor):
+        def _take_subscription(self, sub):
+            if not getattr(sub, '_lsmetro_take_in_place', False):
+                return super()._take_subscription(sub)
+            try:
+                with sub.handle:
+                    data = take_serialized(sub.handle.pointer)
+            except InvalidHandle:
+                return None
+            if data is None:
+                return None
+
+            async def _execute() -> None:
+                await await_or_execute(sub.callback, data)
+
+            return _execute
+
+    _STATE['executor_cls'] = _SerializedTakeExecutor
+    return _SerializedTakeExecutor

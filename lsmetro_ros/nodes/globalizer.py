@@ -30,7 +30,10 @@ from rclpy.node import Node
 from lsmetro_ros.core import globalize as G
 from lsmetro_ros.errors import LsmetroError
 from lsmetro_ros.nodes import _common as C
-from lsmetro_ros.nodes._serialized import publish_serialized  # noqa: F401 - re-exported
+from lsmetro_ros.nodes._serialized import (
+    publish_serialized,  # noqa: F401 - re-exported
+    take_in_place,
+)
 
 DEFAULTS = {
     'calibration_file': '',
@@ -161,8 +164,8 @@ class GlobalizerNode(Node):
         self.pub = self.create_publisher(PointCloud2, p['output_topic'], C.qos_subscriber(depth))
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, p['pose_output_topic'],
                                               C.qos_subscriber(depth))
-        self.create_subscription(PointCloud2, p['cloud_topic'], self._on_cloud,
-                                 C.qos_subscriber(depth), raw=True)
+        take_in_place(self.create_subscription(PointCloud2, p['cloud_topic'], self._on_cloud,
+                                               C.qos_subscriber(depth), raw=True))
         self.create_subscription(PoseWithCovarianceStamped, p['pose_topic'], self._on_pose,
                                  C.qos_subscriber(1000), raw=True)
         self.create_subscription(String, p['info_topic'], self._on_info, C.qos_subscriber(100))
@@ -269,7 +272,7 @@ class GlobalizerNode(Node):
             return
         self.core.add_pose(stamp_ns, frame, position, q_xyzw, cov)
 
-    def _on_cloud(self, raw: bytes) -> None:
+    def _on_cloud(self, raw) -> None:       # bytes, or a memoryview (in-place take)
         if self._timing:   # wall clock - stamp: meaningful for live wall-clock stamps only
             sec, nsec = struct.unpack_from('<iI', raw, 4)
             self._arrival = ((time.time_ns() - sec * 10**9 - nsec) / 1e6, time.perf_counter())

@@ -19,7 +19,7 @@ from rclpy.node import Node
 
 from lsmetro_ros.io.messages import message_class
 from lsmetro_ros.nodes import _common as C
-from lsmetro_ros.nodes._serialized import publish_serialized
+from lsmetro_ros.nodes._serialized import publish_serialized, take_in_place
 
 
 class RelayNode(Node):
@@ -34,9 +34,10 @@ class RelayNode(Node):
         qos = C.qos_subscriber(int(p['depth']))
         self.count = 0
         self.pub = self.create_publisher(cls, p['output_topic'], qos)
-        self.create_subscription(cls, p['input_topic'], self._on_msg, qos, raw=True)
+        take_in_place(self.create_subscription(cls, p['input_topic'], self._on_msg, qos,
+                                               raw=True))
 
-    def _on_msg(self, raw: bytes) -> None:
+    def _on_msg(self, raw) -> None:        # bytes, or a memoryview (in-place take)
         publish_serialized(self.pub, raw)
         self.count += 1
 
