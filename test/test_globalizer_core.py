@@ -392,3 +392,26 @@ def test_globalizer_pipeline_waits_for_pose_and_counts_lost_clouds():
     core.add_cloud(_cdr(a, stamp_ns=40_000_000), t_arrival=3.0)   # no pose after it: waits
     core.flush()
     assert drops == ['lost', 'no_pose'] and core.counters['published'] == 1
+
+
+def test_fast_so3_maps_match_se3():
+    """The pose buffer's own SO(3) log/exp (axis-angle formulas) agree with core.se3's
+    (scipy) over random, tiny and near-pi rotations, and so do interpolation and boxminus."""
+    from lsmetro_ros.core import se3
+
+    rng = np.random.default_rng(7)
+    vecs = [rng.normal(size=3) * s for s in (1e-12, 1e-7, 1e-4, 0.3, 2.0)]
+    vecs += [np.array([0.0, 0.0, 0.0]), np.array([np.pi - 1e-4, 0, 0]),
+             Rotation.random(random_state=3).as_rotvec()]
+    for v in vecs:
+        R = se3.exp_so3(v)
+        np.testing.assert_allclose(G._exp_so3_small(v), R, atol=1e-15)
+        np.testing.assert_allclose(G._log_so3_small(R), se3.log_so3(R), atol=1e-12,
+                                   rtol=1e-9)
+    for k in range(20):
+        T0, T1 = _T(k), _T(k + 100)
+        T1 = T0 @ se3.pose_from_xi(rng.normal(size=6) * 10.0 ** -rng.integers(1, 6))
+        a = rng.uniform()
+        np.testing.assert_allclose(G._interpolate_pose(T0, T1, a),
+                                   se3.interpolate_pose(T0, T1, a), atol=1e-13)
+        np.testing.assert_allclose(G._boxminus(T1, T0), se3.boxminus(T1, T0), atol=1e-13)
