@@ -24,7 +24,7 @@ def test_bench_globalizer_small_run():
     d = json.loads(r.stdout.strip().splitlines()[-1])
     assert all(k in d for k in KEYS), sorted(set(KEYS) - set(d))
     assert d['points'] == 20000 and d['core_max_abs_diff_m'] < 1e-9
-    assert d['dropped'] == 0 and d['relay_dropped'] == 0, d
+    assert d['dropped'] == 0 and d['relay_dropped'] == 0 and d['foreign_messages'] == 0, d
     assert d['end_to_end_points_per_s'] > 0 and d['relay_points_per_s'] > 0
     assert d['latency_ms_p50'] <= d['latency_ms_p99']
     if d['core_kernel'].startswith('numba'):

@@ -312,6 +312,7 @@ def _stats(res: dict, n_points: int, warmup: int) -> dict:
         'p50': float(np.percentile(lat, 50)) if lat.size else None,
         'p99': float(np.percentile(lat, 99)) if lat.size else None,
         'received': int(recv.size),
+        'foreign': int(res.get('foreign', 0)),
         'dropped': (res['published'] - int(recv.size)) if res['published'] is not None
         else None,
         'drop_reasons': {k[len('dropped_'):]: int(v) for k, v in
@@ -353,7 +354,13 @@ def run(args) -> dict:
             'relay_dropped': r['dropped'],
             'drop_reasons': g['drop_reasons'],
             'node_transform_ms_last': g['transform_ms'], 'node_publish_ms_last': g['publish_ms'],
+            'foreign_messages': g['foreign'] + r['foreign'],
         })
+        if out['foreign_messages']:
+            print(f"bench globalizer: warning: {out['foreign_messages']} clouds from another "
+                  f"process on ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID', '0')} were "
+                  f"ignored; it shares the machine too: use a domain of your own",
+                  file=sys.stderr)
     out.update({'core_vs_numpy': core['core_vs_numpy'], 'core_vs_memcpy': core['core_vs_memcpy'],
                 'core_ms': core['core_ms'], 'core_max_abs_diff_m': core['core_max_abs_diff_m'],
                 'core_kernel': core.get('core_kernel'), 'core_threads': core.get('core_threads'),
@@ -442,10 +449,15 @@ def _sub_main(a) -> int:
     ex = serialized_take_executor()
     ex.add_node(node)
     recv, lat, sizes = [], [], []
+    foreign = [0]
+    t_start = time.time_ns()
 
     def on_msg(raw):
         now = time.time_ns()
         sec, nsec = struct.unpack_from('<iI', raw, 4)
+        if sec * NS + nsec < t_start:    # not from this run's publisher (another process on
+            foreign[0] += 1              # the domain: a sim-time cloud, a stale one)
+            return
         recv.append(now)
         lat.append(now - (sec * NS + nsec))
         sizes.append(len(raw))
@@ -477,7 +489,8 @@ def _sub_main(a) -> int:
         while time.monotonic() < end:
             ex.spin_once(timeout_sec=0.1)
         Path(a.result).write_text(json.dumps({'receive_ns': recv, 'latency_ns': lat,
-                                              'bytes': sizes, 'diagnostics': diag}))
+                                              'bytes': sizes, 'diagnostics': diag,
+                                              'foreign': foreign[0]}))
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
