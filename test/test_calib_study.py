@@ -39,3 +39,24 @@ def test_igps_cal_targets_over_20_seeds():
         assert out['lsmetro_better_than'][other]['translation_error']
         assert out['lsmetro_better_than'][other]['rotation_error']
     assert m['lsmetro']['crlb_ratio'] <= 1.10
+
+
+def test_paired_differences_per_seed():
+    """The paired comparison matches seeds (a method that failed on a seed is left out) and
+    gives the mean and standard error of the per-seed differences."""
+    import numpy as np
+
+    from lsmetro_ros.cli.calibrate import _paired
+
+    def rep(seed, ce, floor):
+        return {'seed': seed, 'calibration_error_mm': {'mean': ce},
+                'true_calibration_error_mm': floor}
+
+    runs = {'lsmetro': [rep(0, 1.0, 0.9), rep(1, 2.0, 1.8), rep(2, 3.0, 2.9)],
+            'igps-tracker': [rep(0, 1.5, 0.9), rep(2, 2.0, 2.9)]}
+    out = _paired(runs, ['igps-tracker'])
+    d = out['lsmetro_minus_igps-tracker']
+    assert d['n'] == 2 and d['mean'] == 0.25
+    assert d['se'] == np.std([-0.5, 1.0], ddof=1) / np.sqrt(2)
+    assert out['lsmetro_minus_true_calibration']['n'] == 3
+    assert np.isclose(out['lsmetro_minus_true_calibration']['mean'], (0.1 + 0.2 + 0.1) / 3)

@@ -235,6 +235,7 @@ def study(scenario: str, seeds, *, methods=None, grid_spacing=None, max_points=N
                 failures.append({'seed': int(seed), 'method': m, 'error': str(e)})
                 continue
             t_cal[m].append(time.perf_counter() - t2)
+            r.report['seed'] = int(seed)
             runs[m].append(r.report)
             Ts[m] = r.T_ics_scanner
         if scenario == 'igps-cal' and Ts:
@@ -292,6 +293,37 @@ def study(scenario: str, seeds, *, methods=None, grid_spacing=None, max_points=N
                 'calibration_error': ms['lsmetro']['calibration_error_mm']['mean'] <
                 ms[m]['calibration_error_mm']['mean']} for m in others}
         out['lsmetro_crlb_ratio_ok'] = ms['lsmetro']['crlb_ratio'] <= 1.10
+        out['paired_calibration_error_mm'] = _paired(runs, others)
+    return out
+
+
+def _paired(runs: dict, others) -> dict:
+    """Seed by seed, the paper measure of ``lsmetro`` minus each other method's (and each
+    method's minus that of the true calibration, the chain's floor, where known): mean and
+    standard error over the seeds both ran, so a difference can be told from seed noise."""
+    import numpy as np
+
+    def by_seed(m, key='calibration_error_mm'):
+        return {r['seed']: (r[key]['mean'] if isinstance(r[key], dict) else r[key])
+                for r in runs.get(m, []) if r.get(key) is not None}
+
+    def stats(d):
+        d = np.asarray(d, dtype=float)
+        return {'mean': float(d.mean()), 'se': float(d.std(ddof=1) / np.sqrt(d.size))
+                if d.size > 1 else None, 'n': int(d.size)}
+
+    ls = by_seed('lsmetro')
+    out = {}
+    for m in others:
+        om = by_seed(m)
+        common = sorted(set(ls) & set(om))
+        if common:
+            out[f'lsmetro_minus_{m}'] = stats([ls[s] - om[s] for s in common])
+    for m in ['lsmetro', *others]:
+        om, fl = by_seed(m), by_seed(m, 'true_calibration_error_mm')
+        common = sorted(set(om) & set(fl))
+        if common:
+            out[f'{m}_minus_true_calibration'] = stats([om[s] - fl[s] for s in common])
     return out
 
 
