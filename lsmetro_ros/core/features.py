@@ -3,11 +3,19 @@
 :func:`fit_hole` takes the scan of a plane patch with one circular hole (points in the
 scanner frame, metres), fits the plane (RANSAC then total least squares), projects the
 points into it, finds the hole as the largest empty circle, takes the points on its edge
-and fits the circle by geometric least squares.  The centre comes back in 3D with its
-3x3 covariance (in-plane from the circle fit, along the normal from the plane fit).
+(a ring about two spacings wide, re-selected around the fitted circle until it repeats) and
+fits the circle by geometric least squares.  The centre comes back in 3D with its 3x3
+covariance (in-plane from the circle fit, along the normal from the plane fit).
 
-The edge of a sampled hole is the ring of the points nearest to it; with a sample spacing
-``h`` its radius is biased by about ``+h/2`` but the centre is not (by symmetry).
+The edge of a sampled hole is the ring of the points nearest to it; the ring's circle lies
+half the ring's width outside the hole's edge (``fit_hole`` reports the edge's radius, the
+fitted one less that; ``fit_holes`` the boundary ring's, about ``h/2`` outside with a sample
+spacing ``h``), and the centre is not biased (by symmetry).  The edge
+error is the grid's quantization, not white noise; the circle fit's a-posteriori covariance
+still matches the centre's scatter (for a ring ``2h`` wide it is ``h^3 / (6 pi r)`` per axis,
+an edge error uniform over one spacing and correlated over ``2h``; docs/calibration.md has
+the Monte Carlo check and where it under-states: ``r / h`` of 100 and more, in-plane noise of
+0.3 ``h``).
 
 :func:`fit_holes` finds every hole of a patch from its boundary instead: the points whose
 neighbours leave an angular gap are boundary points; those near the outline of the scan
@@ -97,16 +105,21 @@ def fit_circle_2d(uv, *, radius: float | None = None, max_iter: int = 50):
 
 def fit_hole(points, *, nominal_radius: float | None = None, plane_threshold: float = 1e-4,
              edge_width: float | None = None, min_edge_points: int = 12,
-             seed: int = 0) -> HoleFit:
+             max_passes: int = 30, seed: int = 0) -> HoleFit:
     """Centre of the circular hole in a scanned plane patch (N, 3), metres.
 
     nominal_radius : expected hole radius (m); if given, a hole more than 30 % off is
-        refused, and the circle radius stays free (the edge bias is reported in it).
+        refused (the circle radius stays free in the fit).
     plane_threshold : RANSAC plane inlier distance (m).
-    edge_width : ring width (m) beyond the empty circle taken as edge points; default
+    edge_width : width (m) of the ring of edge points beyond the hole's edge; default
         twice the median sample spacing.
+    max_passes : at most this many re-selections of the ring around the fitted circle (it
+        stops when the selection repeats: 3-9, median 5, on a 3 mm hole sampled at 0.1 mm).
     """
     from scipy.spatial import ConvexHull
+
+    if int(max_passes) < 1:
+        raise InputError('max_passes', 'a positive integer', max_passes)
 
     m, nrm, prms, var_n, B, uv, tree, spacing = _plane_patch(
         points, plane_threshold=plane_threshold, seed=seed)
@@ -128,13 +141,24 @@ def fit_hole(points, *, nominal_radius: float | None = None, plane_threshold: fl
     d0 = np.linalg.norm(uv - c0, axis=1)
     edge = uv[d0 < r_empty + width]
     c2, r2, cov2, rms = fit_circle_2d(edge)
-    # second pass around the fitted circle
-    d1 = np.linalg.norm(uv - c2, axis=1)
-    edge = uv[d1 < (d1.min() + width)]
-    if edge.shape[0] < min_edge_points:
-        raise DegenerateError(f'hole fit: too few edge points ({edge.shape[0]} < '
-                              f'{min_edge_points})')
-    c2, r2, cov2, rms = fit_circle_2d(edge)
+    # re-select the ring around the fitted circle until the selection stops changing: a
+    # ring taken around a centre that is off by d pulls the next fit only about d / 2
+    # back, so a fixed number of passes leaves the centre biased towards the first guess
+    sel = None
+    for _ in range(max_passes):
+        d1 = np.linalg.norm(uv - c2, axis=1)
+        new = d1 < r2 + 0.5 * width
+        if sel is not None and np.array_equal(new, sel):
+            break
+        sel = new
+        if np.count_nonzero(sel) < min_edge_points:
+            raise DegenerateError(f'hole fit: too few edge points ({np.count_nonzero(sel)} '
+                                  f'< {min_edge_points})')
+        c2, r2, cov2, rms = fit_circle_2d(uv[sel])
+    edge = uv[sel]
+    # the ring fills [R, r2 + width / 2) from the hole's edge R out, so its mid-line r2 lies
+    # half a ring width outside the edge
+    r2 -= 0.5 * width
     if nominal_radius is not None and abs(r2 - nominal_radius) > 0.3 * nominal_radius:
         raise DegenerateError(f'hole fit: radius {r2 * 1e3:.3f} mm far from nominal '
                               f'{nominal_radius * 1e3:.3f} mm')
