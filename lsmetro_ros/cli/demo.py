@@ -334,10 +334,11 @@ def run_live_inspection(out: Path, spec: dict, *, seed: int, rate: float, log,
                       logs / 'recorder.log'),
     ]
     try:
-        time.sleep(3.0)  # the three processes come up and subscribe
-        dead = [p for p in procs if p.poll() is not None]
-        if dead:
-            raise DemoError(f'step inspection: a node process died at start (see {logs})')
+        # the three processes are up and subscribed before the cell starts (a fixed sleep lost
+        # the first clouds when a node started slowly on a loaded machine)
+        _wait_until_subscribed(procs, {'/scanner/points': 1,
+                                       spec.get('pose_topic', '/tracker/ics_pose'): 1,
+                                       '/global/points': 2}, timeout_s=90.0, logs=logs)
         res = simulate(spec['inspection'], raw_bag, seed=seed, rate=rate, force=True,
                        progress=False, **({'end_time': end_time} if end_time else {}))
         log(f'3/4 inspection: instruments done ({res["messages"]} messages recorded); '
@@ -353,6 +354,33 @@ def run_live_inspection(out: Path, spec: dict, *, seed: int, rate: float, log,
     counts = {t: v['count'] for t, v in info['topics'].items()}
     return {'raw_bag': str(raw_bag), 'global_bag': str(global_bag), 'clouds_in': n_clouds,
             'global_clouds': counts.get('/global/points', 0), 'recorded': counts, **status}
+
+
+def _wait_until_subscribed(procs, wanted: dict[str, int], *, timeout_s: float,
+                           logs: Path) -> None:
+    """Until every topic of ``wanted`` has at least that many subscribers (DDS discovery of
+    the node processes); DemoError if a process dies or ``timeout_s`` passes."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    ctx = Context()
+    rclpy.init(args=[], context=ctx)
+    try:
+        node = Node('demo_start_monitor', context=ctx)
+        end = time.monotonic() + timeout_s
+        while True:
+            if any(p.poll() is not None for p in procs):
+                raise DemoError(f'step inspection: a node process died at start (see {logs})')
+            missing = {t: n for t, n in wanted.items() if node.count_subscribers(t) < n}
+            if not missing:
+                return
+            if time.monotonic() > end:
+                raise DemoError(f'step inspection: the nodes did not subscribe within '
+                                f'{timeout_s:.0f} s ({", ".join(missing)}; see {logs})')
+            time.sleep(0.1)
+    finally:
+        rclpy.try_shutdown(context=ctx)
 
 
 def _wait_for_pipeline(n_clouds: int, *, start_ns: int, timeout_s: float, log) -> dict:
