@@ -47,6 +47,31 @@ def _check_outputs(out, r):
     return summary
 
 
+def _key_features_fail_with(out, T_ics_scanner_wrong, calib_file):
+    """The recorded global clouds re-globalized with a wrong calibration (``T_world_scanner
+    @ T_ics_scanner^-1 @ T_ics_scanner_wrong``), their key features tested jointly with that
+    calibration file: NOT consistent."""
+    from lsmetro_ros.core.se3 import invert, transform_points
+    from lsmetro_ros.io.extrinsics import read_calibration, read_field
+    from lsmetro_ros.verify import inspection as insp
+
+    T_cal = read_calibration(out / 'calibration.yaml').T_ics_scanner
+    clouds, _ = insp.clouds_from_bag(out / 'bags' / 'inspection_global')
+    truth = out / 'bags' / 'inspection' / 'truth.yaml'
+    wrong = []
+    for c in insp.with_stations(clouds, None, truth):
+        T = c['T_world_scanner'] @ invert(T_cal) @ T_ics_scanner_wrong
+        wrong.append({**c, 'T_world_scanner': T, 'points_world': transform_points(
+            T @ invert(c['T_world_scanner']), c['points_world'])})
+    fmap = insp.feature_map_from_clouds(wrong, calibration=read_calibration(calib_file),
+                                        field=read_field(out / 'field.yaml'), station='igps')
+    matched = [f for f in insp.match_truth(insp.feature_records(fmap), truth) if 'error' in f]
+    assert matched
+    test = insp.key_feature_test(matched, fmap)
+    assert test['n_joint'] == len(matched)
+    assert not test['joint']['passed'] and test['joint']['p_value'] < 0.01
+
+
 def test_igps_cell_quick_computed_and_fails_with_a_wrong_calibration(tmp_path):
     out = tmp_path / 'demo_igps'
     r = _demo(out, '--quick')
@@ -65,6 +90,9 @@ def test_igps_cell_quick_computed_and_fails_with_a_wrong_calibration(tmp_path):
     bad = sse_test(bag=out / 'bags' / 'sse', field_file=out / 'field.yaml',
                    calib_file=tmp_path / 'wrong.yaml')
     assert not bad['passed'] and bad['results']['mpe_mm'] > 0.2
+    # ... and the joint key-feature test of the inspection's clouds globalized with it
+    assert summary['features']['chi2_test'] == 'joint'
+    _key_features_fail_with(out, cal.T_ics_scanner, tmp_path / 'wrong.yaml')
 
     # the field numbers are computed: another seed's survey gives other numbers
     env_rc = subprocess.run([sys.executable, '-m', 'lsmetro_ros', 'simulate', 'igps-field',

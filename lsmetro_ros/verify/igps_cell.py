@@ -10,7 +10,8 @@ on an ``igps-cal`` run).  :func:`verify_and_report` computes
   ``|error| <= mpe_limit_mm`` of ``config/verify/igps-cell.yaml``;
 * the alignment numbers (Table 1's measure) from the field report and the calibration's
   numbers from its report, with their errors against truth;
-* the key features (sphere and hole centres) of the live inspection against truth;
+* the key features (sphere and hole centres) of the live inspection against truth, tested
+  jointly (:func:`lsmetro_ros.verify.inspection.key_feature_test`);
 
 and writes ``report.md``, ``report.html``, ``results.json`` and figures.
 """
@@ -113,7 +114,6 @@ def verify_and_report(out_dir, *, field_file, calib_file, field_report=None,
     """Verify the iGPS cell's job and write the report into ``out_dir`` (replaced
     atomically).  Returns ``{'out_dir', 'sse', 'alignment', 'calibration', 'features',
     'rows'}`` (mm where named)."""
-    from lsmetro_ros.core.verify import chi2_test
     from lsmetro_ros.io.extrinsics import read_calibration, read_field
     from lsmetro_ros.report.writer import write_report
     from lsmetro_ros.verify import igps as ig
@@ -203,16 +203,21 @@ def verify_and_report(out_dir, *, field_file, calib_file, field_report=None,
                                'no SSE run given'))
 
     # --- key features of the live inspection
-    feats, src = [], 'none'
+    feats, src, fmap = [], 'none', None
     if inspection_bag is not None:
         say('verify: reading the globalized inspection bag')
         clouds, recorded = insp.clouds_from_bag(inspection_bag)
+        clouds = insp.with_stations(clouds, None, truth)
+        if clouds:
+            say(f'verify: fitting key features in {len(clouds)} global clouds'
+                + (' (the joint covariance of the recorded ones)' if recorded else ''))
+            fmap = insp.feature_map_from_clouds(clouds, calibration=cal, field=fld,
+                                                station='igps', progress=say)
         if recorded:
             feats = [f for lst in recorded.values() for f in lst]
             src = 'the feature node\'s /features/spheres and /features/holes (last message)'
         elif clouds:
-            feats = insp.features_from_clouds(clouds, calibration=cal, field=fld,
-                                              station='igps', progress=say)
+            feats = insp.feature_records(fmap)
             src = 'fitted here in the global clouds (core/feature_map.py)'
     feats = insp.match_truth(feats, truth)
     matched = [f for f in feats if 'error' in f]
@@ -220,20 +225,16 @@ def verify_and_report(out_dir, *, field_file, calib_file, field_report=None,
              insp.feature_table(feats) if feats else 'no features']
     summary['features'] = {'n': len(feats), 'matched': len(matched)}
     if matched:
-        z = np.concatenate([np.linalg.solve(np.linalg.cholesky(f['cov']), f['error'])
-                            for f in matched])
-        test = chi2_test(z)
+        test = insp.key_feature_test(matched, fmap)
         err = np.array([np.linalg.norm(f['error']) for f in matched]) * 1e3
         rms = float(np.sqrt(np.mean(err ** 2)))
         ftext += ['', f'Errors against truth: RMS {rms:.4f} mm, max {err.max():.4f} mm over '
-                  f'{len(matched)} features; whitened errors chi2 {test["statistic"]:.1f} on '
-                  f'{test["dof"]} dof, p = {test["p_value"]:.3g} '
-                  f'({"consistent" if test["passed"] else "NOT consistent"} at alpha 0.01).']
+                  f'{len(matched)} features.', '', *insp.key_feature_lines(test, len(matched))]
         rows.append(cm.Row(ig.PAPER, 'key-feature centre RMS error against truth', None, None,
                            rms, float(np.sqrt(np.mean([np.trace(f['cov']) for f in matched])))
                            * 1e3, note='CRLB column: RMS predicted 3D sigma'))
         summary['features'].update({'rms_error_mm': rms, 'max_error_mm': float(err.max()),
-                                    'chi2_p': test['p_value']})
+                                    **insp.features_summary(test)})
     sections.append(('Key features of the live inspection (iGPS as pose reference)',
                      '\n'.join(ftext)))
     if live:

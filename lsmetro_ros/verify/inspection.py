@@ -10,7 +10,9 @@ memory) and the truth - and computes:
 * the station transfer errors of the field (RLSHS Table 6) from the field builder's report
   (``lsmetro field build --report``) or by rebuilding from a survey bag;
 * the key-feature coordinates (sphere and hole centres, RLSHS §5.5 / Table 8) with their
-  uncertainties and their errors against truth (normalised errors, chi-square);
+  uncertainties and their errors against truth, tested jointly (:func:`key_feature_test`:
+  ``e^T C^-1 e`` against chi2(3K) with the 3K x 3K covariance that keeps the calibration,
+  station and cloud-pose errors the features share);
 
 then writes ``report.md``, ``report.html``, ``results.json`` and the figures into the output
 directory, replacing an older report atomically.  Returns a summary dict of the headline
@@ -67,31 +69,184 @@ def clouds_from_bag(bag_dir) -> tuple[list[dict], dict[str, list]]:
     return out, fl
 
 
+def cloud_stations(pose_bag, stamps, *, topics=('/tracker/ics_pose', '/igps/sensor_pose')
+                   ) -> dict[int, str]:
+    """The station (pose frame, ``tracker_<k>`` or ``igps``) of each cloud stamp: the frame of
+    the last pose at or before the stamp in the raw bag the globalizer read (a stamp before
+    every pose gets the first pose's frame)."""
+    from lsmetro_ros.io.bag import read_payloads
+
+    poses = sorted((t, p['frame_id']) for t, _, p in read_payloads(pose_bag, list(topics)))
+    if not poses:
+        return {}
+    ts = np.array([t for t, _ in poses])
+    out = {}
+    for s in stamps:
+        k = int(np.searchsorted(ts, int(s), side='right')) - 1
+        out[int(s)] = poses[max(k, 0)][1]
+    return out
+
+
+def feature_map_from_clouds(clouds, *, calibration=None, field=None, station: str | None = None,
+                            sphere_radius: float = 0.0127,
+                            scanner_sigma: float | None = 1.25e-5, gate_m: float = 0.002,
+                            progress=None):
+    """A :class:`~lsmetro_ros.core.feature_map.FeatureMap` of global clouds with the feature
+    node's core and weights (shared part: the calibration and ``station``, else the field's
+    first station, as the node).  Each observation keeps its cloud (``stamp_ns`` when given)
+    and the shared blocks of its cloud's own station (``c['station']``, else ``station``)
+    for :func:`lsmetro_ros.core.feature_map.joint_covariance`."""
+    from lsmetro_ros.core.feature_map import (
+        FeatureMap,
+        common_pose_covariance,
+        fit_cloud_features,
+        shared_pose_blocks,
+    )
+
+    fmap = FeatureMap(gate_m=gate_m)
+    name = None
+    if field is not None:
+        name = station or next(iter(field.stations))
+    T_cal = None if calibration is None else calibration.T_ics_scanner
+    cov_cal = None if calibration is None else calibration.covariance
+    for n, c in enumerate(clouds):
+        fits = fit_cloud_features(c['points_world'], sphere_radius=sphere_radius,
+                                  scanner_sigma=scanner_sigma)
+        st = None if field is None else field.stations[name]
+        common6 = common_pose_covariance(
+            c['T_world_scanner'], T_ics_scanner=T_cal, cov_ics_scanner=cov_cal,
+            T_world_station=None if st is None else st.T_world_station,
+            cov_world_station=None if st is None else st.covariance)
+        own = c.get('station') or name
+        ost = None if field is None or own is None else field.stations[own]
+        shared = shared_pose_blocks(
+            c['T_world_scanner'], T_ics_scanner=T_cal, cov_ics_scanner=cov_cal, station=own,
+            T_world_station=None if ost is None else ost.T_world_station,
+            cov_world_station=None if ost is None else ost.covariance)
+        fmap.add_cloud(fits, c['T_world_scanner'], c['cov_world_scanner'], cov_common6=common6,
+                       shared=shared, cloud_key=c.get('stamp_ns', ('cloud', n)))
+        if progress is not None and (n + 1) % 10 == 0:
+            progress(f'features: {n + 1}/{len(clouds)} clouds, {len(fmap)} features')
+    return fmap
+
+
+def feature_records(fmap) -> list[dict]:
+    """The feature dicts of this module (``feature_id kind centre cov radius n_obs``)."""
+    return [{'feature_id': f.feature_id, 'kind': f.kind, 'centre': f.centre, 'cov': f.cov,
+             'radius': f.radius, 'n_obs': f.n_obs} for f in fmap.features()]
+
+
 def features_from_clouds(clouds, *, calibration=None, field=None, station: str | None = None,
                          sphere_radius: float = 0.0127, scanner_sigma: float | None = 1.25e-5,
                          gate_m: float = 0.002, progress=None) -> list[dict]:
     """Key features of global clouds with the feature node's core (core/feature_map.py)."""
-    from lsmetro_ros.core.feature_map import FeatureMap, common_pose_covariance, fit_cloud_features
+    return feature_records(feature_map_from_clouds(
+        clouds, calibration=calibration, field=field, station=station,
+        sphere_radius=sphere_radius, scanner_sigma=scanner_sigma, gate_m=gate_m,
+        progress=progress))
 
-    fmap = FeatureMap(gate_m=gate_m)
-    st = None
-    if field is not None:
-        name = station or next(iter(field.stations))
-        st = field.stations[name]
-    for n, c in enumerate(clouds):
-        fits = fit_cloud_features(c['points_world'], sphere_radius=sphere_radius,
-                                  scanner_sigma=scanner_sigma)
-        common6 = common_pose_covariance(
-            c['T_world_scanner'],
-            T_ics_scanner=None if calibration is None else calibration.T_ics_scanner,
-            cov_ics_scanner=None if calibration is None else calibration.covariance,
-            T_world_station=None if st is None else st.T_world_station,
-            cov_world_station=None if st is None else st.covariance)
-        fmap.add_cloud(fits, c['T_world_scanner'], c['cov_world_scanner'], cov_common6=common6)
-        if progress is not None and (n + 1) % 10 == 0:
-            progress(f'features: {n + 1}/{len(clouds)} clouds, {len(fmap)} features')
-    return [{'feature_id': f.feature_id, 'kind': f.kind, 'centre': f.centre, 'cov': f.cov,
-             'radius': f.radius, 'n_obs': f.n_obs} for f in fmap.features()]
+
+def key_feature_test(matched: list[dict], fmap, *, tol_m: float = 1e-7,
+                     alpha: float = 0.01) -> dict[str, Any]:
+    """The joint test of the key-feature errors against truth, and the old independent sum.
+
+    matched : features with ``error`` (``match_truth``); fmap : the FeatureMap of the same
+    clouds (:func:`feature_map_from_clouds`): each matched feature is paired with the map's
+    feature of its kind within ``tol_m`` (the same fit), whose linearisation gives the joint
+    (3K, 3K) covariance (:func:`lsmetro_ros.core.feature_map.joint_covariance`).
+    Returns ``{'joint', 'independent'}`` (:func:`lsmetro_ros.core.verify.chi2_test` dicts;
+    ``joint`` None when no feature pairs), ``n_joint``, ``unpaired`` (feature ids) and
+    ``diag_rel`` (largest relative difference of a joint diagonal block from the feature's
+    own covariance, Frobenius norm).
+    """
+    from lsmetro_ros.core.feature_map import joint_covariance
+    from lsmetro_ros.core.verify import chi2_test, mahalanobis_test
+
+    z = np.concatenate([np.linalg.solve(np.linalg.cholesky(f['cov']), f['error'])
+                        for f in matched])
+    out: dict[str, Any] = {'independent': chi2_test(z, alpha=alpha), 'joint': None,
+                           'n_joint': 0, 'unpaired': [], 'diag_rel': None}
+    pool = fmap.features() if fmap is not None else []
+    pairs = []
+    for f in matched:
+        cand = [g for g in pool if g.kind == f['kind']
+                and float(np.linalg.norm(g.centre - f['centre'])) <= tol_m]
+        if cand:
+            pairs.append((f, cand[0]))
+        else:
+            out['unpaired'].append(f['feature_id'])
+    if not pairs:
+        return out
+    C = joint_covariance([g for _, g in pairs], fmap.shared_cov)
+    e = np.concatenate([f['error'] for f, _ in pairs])
+    try:
+        out['joint'] = mahalanobis_test(e, C, alpha=alpha)
+    except np.linalg.LinAlgError:   # e.g. a cloud given the wrong station: no test, said so
+        out['not_positive_definite'] = True
+        return out
+    out['n_joint'] = len(pairs)
+    out['diag_rel'] = float(max(
+        np.linalg.norm(C[3 * i:3 * i + 3, 3 * i:3 * i + 3] - f['cov']) / np.linalg.norm(f['cov'])
+        for i, (f, _) in enumerate(pairs)))
+    return out
+
+
+def key_feature_lines(test: dict[str, Any], n_matched: int) -> list[str]:
+    """The report's sentences on :func:`key_feature_test`."""
+    ind, j = test['independent'], test['joint']
+    out = []
+    if j is not None:
+        out.append(f'Joint test of the errors against truth: e^T C^-1 e = {j["statistic"]:.1f} '
+                   f'on {j["dof"]} dof, p = {j["p_value"]:.3g} '
+                   f'({"consistent" if j["passed"] else "NOT consistent"} at alpha 0.01); C is '
+                   f'the {j["dof"]} x {j["dof"]} covariance of the errors of the '
+                   f'{test["n_joint"]} features, with the cross-covariances of the '
+                   'calibration, station and cloud-pose errors they share (first order, '
+                   'through the fusion weights; its diagonal blocks are the per-feature '
+                   'covariances within '
+                   f'{100 * test["diag_rel"]:.2g} %).')
+        if test['unpaired']:
+            out.append(f'Left out of the joint test (no fit of the same clouds found): '
+                       f'features {", ".join(str(i) for i in test["unpaired"])}.')
+    elif test.get('not_positive_definite'):
+        out.append('Joint test: not available (the joint covariance is not positive '
+                   'definite: a cloud\'s pose covariance is smaller than its shared parts).')
+    else:
+        out.append('Joint test: not available (no linearisation of these features).')
+    out.append('')
+    out.append(f'For comparison, the independent sum of the {n_matched} per-feature whitened '
+               f'errors (not a valid test: it ignores those shared errors): chi2 '
+               f'{ind["statistic"]:.1f} on {ind["dof"]} dof, p = {ind["p_value"]:.3g}.')
+    return out
+
+
+def features_summary(test: dict[str, Any]) -> dict[str, Any]:
+    """The ``summary['features']`` entries of :func:`key_feature_test`: ``chi2_p`` is the
+    joint test's (the independent sum's when there is none), labelled ``chi2_test``."""
+    ind, j = test['independent'], test['joint']
+    head = j if j is not None else ind
+    out = {'chi2_p': head['p_value'], 'chi2_test': 'joint' if j is not None else 'independent',
+           'chi2_independent': ind['statistic'], 'chi2_independent_dof': ind['dof'],
+           'chi2_independent_p': ind['p_value'], 'chi2_consistent': head['passed']}
+    if j is not None:
+        out.update({'chi2_joint': j['statistic'], 'chi2_joint_dof': j['dof'],
+                    'chi2_joint_p': j['p_value'], 'n_joint': test['n_joint']})
+    return out
+
+
+def with_stations(clouds: list[dict], pose_bag=None, truth=None) -> list[dict]:
+    """``clouds`` with each one's ``station`` from the raw bag's pose stream
+    (:func:`cloud_stations`; ``pose_bag``, else the bag directory holding ``truth``), where
+    a cloud has a ``stamp_ns`` and no ``station`` yet; unchanged without such a bag."""
+    if pose_bag is None and isinstance(truth, (str, Path)) and \
+            (Path(truth).parent / 'metadata.yaml').is_file():
+        pose_bag = Path(truth).parent
+    todo = [c for c in clouds if 'station' not in c and 'stamp_ns' in c]
+    if pose_bag is None or not todo:
+        return clouds
+    st = cloud_stations(pose_bag, [c['stamp_ns'] for c in todo])
+    return [c if 'station' in c or c.get('stamp_ns') not in st else
+            {**c, 'station': st[c['stamp_ns']]} for c in clouds]
 
 
 def _truth_targets(truth) -> list[dict]:
@@ -146,21 +301,23 @@ def verify_and_report(out_dir, *, field_file, calib_file, inspection_bag=None,
                       global_clouds: list[dict] | None = None, truth=None,
                       field_report=None, survey_bag=None, sse_bag=None, sse_seed: int = 1,
                       run_sse: bool = True, config: str = 'rlshs',
-                      sse_grid_spacing_m: float | None = None, progress=None
-                      ) -> dict[str, Any]:
+                      sse_grid_spacing_m: float | None = None, pose_bag=None,
+                      progress=None) -> dict[str, Any]:
     """Verify a simulated inspection and write the report (see the module docstring).
 
     field_file / calib_file : the files the job made (io/extrinsics.py formats).
     inspection_bag : a globalized bag; or global_clouds : ``[{'points_world' (N, 3) m,
         'T_world_scanner' 4x4, 'cov_world_scanner' 6x6}]``.
     truth : ``truth.yaml`` path or dict of the inspection run (for the feature errors).
+    pose_bag : the raw inspection bag (its pose stream names each cloud's station for the
+        joint key-feature test); default: the bag directory of ``truth`` when it is one.
     field_report : the field builder's report (dict or JSON path) for the transfer errors;
         else ``survey_bag`` is rebuilt with the field file's method.
     sse_bag / sse_seed : the SSE run (bag, else ``rlshs-sse`` with ``sse_seed`` in memory,
         scanner grid ``sse_grid_spacing_m`` or the config's); ``run_sse=False`` skips it.
     Returns ``{'out_dir', 'sse', 'transfer', 'features', 'rows'}`` (mm where named).
     """
-    from lsmetro_ros.core.verify import chi2_test, transfer_check
+    from lsmetro_ros.core.verify import transfer_check
     from lsmetro_ros.io.extrinsics import read_calibration, read_field
     from lsmetro_ros.report.writer import write_report
     from lsmetro_ros.verify import acceptance as ac
@@ -241,12 +398,17 @@ def verify_and_report(out_dir, *, field_file, calib_file, inspection_bag=None,
     if inspection_bag is not None:
         say('verify: reading the globalized inspection bag')
         clouds, recorded = clouds_from_bag(inspection_bag)
+    clouds = with_stations(clouds, pose_bag, truth)
+    fmap = None
+    if clouds:
+        say(f'verify: fitting key features in {len(clouds)} global clouds'
+            + (' (the joint covariance of the recorded ones)' if recorded else ''))
+        fmap = feature_map_from_clouds(clouds, calibration=cal, field=fld, progress=say)
     if recorded:
         feats = [f for lst in recorded.values() for f in lst]
         src = 'the feature node\'s /features/spheres and /features/holes (last message)'
     elif clouds:
-        say(f'verify: fitting key features in {len(clouds)} global clouds')
-        feats = features_from_clouds(clouds, calibration=cal, field=fld, progress=say)
+        feats = feature_records(fmap)
         src = 'fitted here in the global clouds (core/feature_map.py)'
     else:
         feats, src = [], 'none'
@@ -256,21 +418,18 @@ def verify_and_report(out_dir, *, field_file, calib_file, inspection_bag=None,
              feature_table(feats) if feats else 'no features']
     summary['features'] = {'n': len(feats), 'matched': len(matched)}
     if matched:
-        z = np.concatenate([np.linalg.solve(np.linalg.cholesky(f['cov']), f['error'])
-                            for f in matched])
-        test = chi2_test(z)
+        test = key_feature_test(matched, fmap)
         err = np.array([np.linalg.norm(f['error']) for f in matched]) * 1e3
         ftext += ['', f'Errors against truth: RMS {np.sqrt(np.mean(err ** 2)):.4f} mm, max '
-                  f'{err.max():.4f} mm over {len(matched)} features; whitened errors chi2 '
-                  f'{test["statistic"]:.1f} on {test["dof"]} dof, p = {test["p_value"]:.3f} '
-                  f'({"consistent" if test["passed"] else "NOT consistent"} at alpha 0.01).']
+                  f'{err.max():.4f} mm over {len(matched)} features.', '',
+                  *key_feature_lines(test, len(matched))]
         rows.append(cm.Row('RLSHS', 'Table 8 key-feature centre RMS error against truth', None,
                            None, float(np.sqrt(np.mean(err ** 2))),
                            float(np.sqrt(np.mean([np.trace(f['cov']) for f in matched]))) * 1e3,
                            note='CRLB column: RMS predicted 3D sigma'))
         summary['features'].update({'rms_error_mm': float(np.sqrt(np.mean(err ** 2))),
                                     'max_error_mm': float(err.max()),
-                                    'chi2_p': test['p_value']})
+                                    **features_summary(test)})
     sections.append(('Key local features (RLSHS §5.5, Table 8)', '\n'.join(ftext)))
     sections.append(('Inputs', '\n'.join([
         f'- field: {field_file} (method {fld.method})',
