@@ -526,7 +526,11 @@ def format_summary(summary: dict) -> str:
         lines.append(f'  {what}: {feats.get("matched", 0)} of '
                      f'{feats["n"]} matched to truth, centre error RMS '
                      f'{feats.get("rms_error_mm", float("nan")):.3f} mm, max '
-                     f'{feats.get("max_error_mm", float("nan")):.3f} mm, normalised-error '
-                     f'chi-square p = {feats.get("chi2_p", float("nan")):.3g}')
+                     f'{feats.get("max_error_mm", float("nan")):.3f} mm, '
+                     f'{feats.get("chi2_test", "normalised-error")} chi-square p = '
+                     f'{feats.get("chi2_p", float("nan")):.3g}'
+                     + (f' (independent sum, for comparison: p = '
+                        f'{feats["chi2_independent_p"]:.3g})'
+                        if feats.get('chi2_test') == 'joint' else ''))
     lines.append(f'  report: {summary.get("report")}')
     return '\n'.join(lines)
