@@ -405,13 +405,13 @@ def test_fast_so3_maps_match_se3():
              Rotation.random(random_state=3).as_rotvec()]
     for v in vecs:
         R = se3.exp_so3(v)
-        np.testing.assert_allclose(G._exp_so3_small(v), R, atol=1e-15)
-        np.testing.assert_allclose(G._log_so3_small(R), se3.log_so3(R), atol=1e-12,
+        np.testing.assert_allclose(se3.exp_so3_fast(v), R, atol=1e-15)
+        np.testing.assert_allclose(se3.log_so3_fast(R), se3.log_so3(R), atol=1e-12,
                                    rtol=1e-9)
     for k in range(20):
         T0, T1 = _T(k), _T(k + 100)
         T1 = T0 @ se3.pose_from_xi(rng.normal(size=6) * 10.0 ** -rng.integers(1, 6))
         a = rng.uniform()
-        np.testing.assert_allclose(G._interpolate_pose(T0, T1, a),
+        np.testing.assert_allclose(se3.interpolate_pose_fast(T0, T1, a),
                                    se3.interpolate_pose(T0, T1, a), atol=1e-13)
-        np.testing.assert_allclose(G._boxminus(T1, T0), se3.boxminus(T1, T0), atol=1e-13)
+        np.testing.assert_allclose(se3.boxminus_fast(T1, T0), se3.boxminus(T1, T0), atol=1e-13)

@@ -110,9 +110,8 @@ def core_timings(n: int, *, repeat: int = 9, uncertainty: str = 'none',
     core on ``threads`` threads (default: the globalizer's ``compute_threads`` default)."""
     from lsmetro_ros.core import _affine_jit
     from lsmetro_ros.core import globalize as G
-    from lsmetro_ros.nodes.globalizer import DEFAULTS
 
-    _affine_jit.set_threads(DEFAULTS['compute_threads'] if threads is None else threads)
+    _affine_jit.set_threads(_affine_jit.DEFAULT_THREADS if threads is None else threads)
     _affine_jit.warm_up()
     pts = make_cloud(n)
     raw = bytes(cloud_cdr(pts, stamp_ns=123 * NS))

@@ -91,7 +91,7 @@ def globalize_bag(bag, out, *, calib, field, cloud_topic='/scanner/points', pose
 
         from lsmetro_ros.core import _affine_jit
 
-        _affine_jit.set_threads(2)  # as the node's compute_threads default
+        _affine_jit.set_threads(_affine_jit.DEFAULT_THREADS)
         _affine_jit.warm_up()       # the compiled point loop (loaded from its cache)
         core = G.Globalizer(ext, cfg, emit=emit, on_drop=lambda r, d: drops.append((r, d)))
         wanted = [cloud_topic, pose_topic] + (['/scanner/info'] if '/scanner/info' in topics

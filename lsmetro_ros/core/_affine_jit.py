@@ -29,6 +29,10 @@ import numpy as np
 _KERNEL = None
 _STATE = {'tried': False, 'error': '', 'ready': False, 'threads': 1}
 
+#: threads of the point loop by default (the globalizer's ``compute_threads``, lsmetro
+#: globalize, the benchmark): docs/globalizer.md
+DEFAULT_THREADS = 2
+
 #: points per chunk of the threaded loop (about 0.4 ms of work on one core here)
 CHUNK = 65536
 

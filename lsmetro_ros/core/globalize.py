@@ -31,7 +31,6 @@ Reason codes (the node counts drops by these, on ``/diagnostics``): see :data:`R
 """
 from __future__ import annotations
 
-import math
 import struct
 from collections import deque
 from dataclasses import dataclass, field
@@ -40,9 +39,9 @@ import numpy as np
 
 from lsmetro_ros.core import _affine_jit
 from lsmetro_ros.core.se3 import (
+    boxminus_fast,
     compose_covariance,
-    log_so3,
-    make_transform,
+    interpolate_pose_fast,
     skew,
 )
 from lsmetro_ros.errors import InputError, LsmetroError
@@ -602,40 +601,6 @@ class PoseLookup:
     chi2: float = 0.0
 
 
-def _log_so3_small(R) -> np.ndarray:
-    """Rotation vector of ``R`` by the axis-angle formula (the pose buffer's hot path: a
-    tenth of scipy's time per call); scipy's near pi, where that formula loses digits."""
-    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    s = math.sqrt(w @ w)
-    th = math.atan2(s, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0))
-    if th > 3.0:
-        return log_so3(R)
-    return w if s < 1e-300 else w * (th / s)
-
-
-def _exp_so3_small(v) -> np.ndarray:
-    """Rotation matrix of the rotation vector ``v`` (Rodrigues)."""
-    th = math.sqrt(v @ v)
-    K = skew(v)
-    if th < 1e-6:       # series to 3rd order: exact to double precision here
-        return np.eye(3) + (1.0 - th * th / 6.0) * K + (0.5 - th * th / 24.0) * (K @ K)
-    return np.eye(3) + (math.sin(th) / th) * K + ((1.0 - math.cos(th)) / (th * th)) * (K @ K)
-
-
-def _interpolate_pose(T0, T1, alpha: float) -> np.ndarray:
-    """:func:`lsmetro_ros.core.se3.interpolate_pose` (SLERP and linear) on the fast SO(3)
-    maps above."""
-    dR = T1[:3, :3] @ T0[:3, :3].T
-    R = _exp_so3_small(alpha * _log_so3_small(dR)) @ T0[:3, :3]
-    return make_transform(R, (1.0 - alpha) * T0[:3, 3] + alpha * T1[:3, 3])
-
-
-def _boxminus(T_a_b, T0_a_b) -> np.ndarray:
-    """:func:`lsmetro_ros.core.se3.boxminus` on the fast SO(3) log."""
-    return np.concatenate([T_a_b[:3, 3] - T0_a_b[:3, 3],
-                           _log_so3_small(T_a_b[:3, :3] @ T0_a_b[:3, :3].T)])
-
-
 class PoseBuffer:
     """Time-ordered pose samples of one stream; interpolation and the stability gate.
 
@@ -713,7 +678,7 @@ class PoseBuffer:
             raise CloudRejected('pose_gap', f'{(b.stamp_ns - a.stamp_ns) / 1e6:.1f} ms between '
                                 f'poses > {self.max_gap_ns / 1e6:.1f} ms')
         alpha = (t_ns - a.stamp_ns) / (b.stamp_ns - a.stamp_ns)
-        return _interpolate_pose(a.T, b.T, alpha), (1 - alpha) * a.cov + alpha * b.cov
+        return interpolate_pose_fast(a.T, b.T, alpha), (1 - alpha) * a.cov + alpha * b.cov
 
     def lookup(self, stamp_ns: int, *, exposure_ns: int = 0, max_motion_m: float = np.inf,
                max_motion_rad: float = np.inf, max_chi2: float = np.inf) -> PoseLookup:
@@ -745,7 +710,7 @@ class PoseBuffer:
             if b.stamp_ns - a.stamp_ns > self.max_gap_ns:
                 raise CloudRejected('pose_gap', f'{(b.stamp_ns - a.stamp_ns) / 1e6:.1f} ms '
                                     f'between poses > {self.max_gap_ns / 1e6:.1f} ms')
-            d = _boxminus(b.T, a.T)
+            d = boxminus_fast(b.T, a.T)
             motion_m = max(motion_m, float(np.linalg.norm(d[:3])))
             motion_rad = max(motion_rad, float(np.linalg.norm(d[3:])))
             if np.isfinite(max_chi2):

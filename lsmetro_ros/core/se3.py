@@ -13,6 +13,8 @@ Conventions (docs/conventions.md, DESIGN.md):
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -149,6 +151,41 @@ def interpolate_pose(T0, T1, alpha: float) -> np.ndarray:
     R = exp_so3(alpha * log_so3(dR)) @ T0[:3, :3]
     t = (1.0 - alpha) * T0[:3, 3] + alpha * T1[:3, 3]
     return make_transform(R, t)
+
+
+def log_so3_fast(R) -> np.ndarray:
+    """:func:`log_so3` of one matrix by the axis-angle formula, a tenth of scipy's time per
+    call (the globalizer's pose buffer; :func:`log_so3` near pi, where the formula loses
+    digits). Equal to :func:`log_so3` to ~1e-12 rad, not to the bit: the simulation keeps
+    :func:`log_so3`, so its recorded bags stay the same."""
+    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = math.sqrt(w @ w)
+    th = math.atan2(s, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0))
+    if th > 3.0:
+        return log_so3(R)
+    return w if s < 1e-300 else w * (th / s)
+
+
+def exp_so3_fast(v) -> np.ndarray:
+    """:func:`exp_so3` of one rotation vector (Rodrigues), for the same hot path."""
+    th = math.sqrt(v @ v)
+    K = skew(v)
+    if th < 1e-6:       # series to 3rd order: exact to double precision here
+        return np.eye(3) + (1.0 - th * th / 6.0) * K + (0.5 - th * th / 24.0) * (K @ K)
+    return np.eye(3) + (math.sin(th) / th) * K + ((1.0 - math.cos(th)) / (th * th)) * (K @ K)
+
+
+def interpolate_pose_fast(T0, T1, alpha: float) -> np.ndarray:
+    """:func:`interpolate_pose` on :func:`log_so3_fast` / :func:`exp_so3_fast`."""
+    dR = T1[:3, :3] @ T0[:3, :3].T
+    R = exp_so3_fast(alpha * log_so3_fast(dR)) @ T0[:3, :3]
+    return make_transform(R, (1.0 - alpha) * T0[:3, 3] + alpha * T1[:3, 3])
+
+
+def boxminus_fast(T_a_b, T0_a_b) -> np.ndarray:
+    """:func:`boxminus` on :func:`log_so3_fast`."""
+    return np.concatenate([T_a_b[:3, 3] - T0_a_b[:3, 3],
+                           log_so3_fast(T_a_b[:3, :3] @ T0_a_b[:3, :3].T)])
 
 
 def _compose_jacobians(T_a_b, T_b_c):

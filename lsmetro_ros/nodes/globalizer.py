@@ -27,6 +27,7 @@ from pathlib import Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
+from lsmetro_ros.core import _affine_jit
 from lsmetro_ros.core import globalize as G
 from lsmetro_ros.errors import LsmetroError
 from lsmetro_ros.nodes import _common as C
@@ -60,7 +61,7 @@ DEFAULTS = {
     'diagnostics_period_s': 1.0,
     'reload_check_period_s': 1.0,
     'depth': 10,
-    'compute_threads': 2,
+    'compute_threads': _affine_jit.DEFAULT_THREADS,
 }
 _PRECISION = {'float64': 'f8', 'float32': 'f4'}
 
@@ -175,8 +176,6 @@ class GlobalizerNode(Node):
         if p['reload_check_period_s'] > 0:
             self.create_timer(float(p['reload_check_period_s']), self._check_files)
         self.diag.set(C.Diagnostics.OK, 'running')
-        from lsmetro_ros.core import _affine_jit
-
         if p['compute_threads'] < 0:
             raise LsmetroError(f"compute_threads: expected >= 0, got {p['compute_threads']}")
         _affine_jit.set_threads(p['compute_threads'])

@@ -207,18 +207,8 @@ def verify_and_report(out_dir, *, field_file, calib_file, field_report=None,
     if inspection_bag is not None:
         say('verify: reading the globalized inspection bag')
         clouds, recorded = insp.clouds_from_bag(inspection_bag)
-        clouds = insp.with_stations(clouds, None, truth)
-        if clouds:
-            say(f'verify: fitting key features in {len(clouds)} global clouds'
-                + (' (the joint covariance of the recorded ones)' if recorded else ''))
-            fmap = insp.feature_map_from_clouds(clouds, calibration=cal, field=fld,
-                                                station='igps', progress=say)
-        if recorded:
-            feats = [f for lst in recorded.values() for f in lst]
-            src = 'the feature node\'s /features/spheres and /features/holes (last message)'
-        elif clouds:
-            feats = insp.feature_records(fmap)
-            src = 'fitted here in the global clouds (core/feature_map.py)'
+        feats, src, fmap = insp.key_features(clouds, recorded, calibration=cal, field=fld,
+                                             station='igps', truth=truth, say=say)
     feats = insp.match_truth(feats, truth)
     matched = [f for f in feats if 'error' in f]
     ftext = [f'Source: {src}. Coordinates in world, uncertainties 1 sigma.', '',

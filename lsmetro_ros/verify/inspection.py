@@ -136,14 +136,26 @@ def feature_records(fmap) -> list[dict]:
              'radius': f.radius, 'n_obs': f.n_obs} for f in fmap.features()]
 
 
-def features_from_clouds(clouds, *, calibration=None, field=None, station: str | None = None,
-                         sphere_radius: float = 0.0127, scanner_sigma: float | None = 1.25e-5,
-                         gate_m: float = 0.002, progress=None) -> list[dict]:
-    """Key features of global clouds with the feature node's core (core/feature_map.py)."""
-    return feature_records(feature_map_from_clouds(
-        clouds, calibration=calibration, field=field, station=station,
-        sphere_radius=sphere_radius, scanner_sigma=scanner_sigma, gate_m=gate_m,
-        progress=progress))
+def key_features(clouds: list[dict], recorded: dict, *, calibration, field,
+                 station: str | None = None, pose_bag=None, truth=None, say=print):
+    """``(features, source, fmap)`` of a globalized inspection: the feature node's recorded
+    lists when there are any, else the features fitted here; ``fmap`` the
+    :func:`feature_map_from_clouds` of the clouds (each with its station, :func:`with_stations`)
+    that :func:`key_feature_test` needs, None without clouds."""
+    clouds = with_stations(clouds, pose_bag, truth)
+    fmap = None
+    if clouds:
+        say(f'verify: fitting key features in {len(clouds)} global clouds'
+            + (' (the joint covariance of the recorded ones)' if recorded else ''))
+        fmap = feature_map_from_clouds(clouds, calibration=calibration, field=field,
+                                       station=station, progress=say)
+    if recorded:
+        return ([f for lst in recorded.values() for f in lst],
+                'the feature node\'s /features/spheres and /features/holes (last message)', fmap)
+    if clouds:
+        return feature_records(fmap), 'fitted here in the global clouds (core/feature_map.py)', \
+            fmap
+    return [], 'none', None
 
 
 def key_feature_test(matched: list[dict], fmap, *, tol_m: float = 1e-7,
@@ -398,20 +410,8 @@ def verify_and_report(out_dir, *, field_file, calib_file, inspection_bag=None,
     if inspection_bag is not None:
         say('verify: reading the globalized inspection bag')
         clouds, recorded = clouds_from_bag(inspection_bag)
-    clouds = with_stations(clouds, pose_bag, truth)
-    fmap = None
-    if clouds:
-        say(f'verify: fitting key features in {len(clouds)} global clouds'
-            + (' (the joint covariance of the recorded ones)' if recorded else ''))
-        fmap = feature_map_from_clouds(clouds, calibration=cal, field=fld, progress=say)
-    if recorded:
-        feats = [f for lst in recorded.values() for f in lst]
-        src = 'the feature node\'s /features/spheres and /features/holes (last message)'
-    elif clouds:
-        feats = feature_records(fmap)
-        src = 'fitted here in the global clouds (core/feature_map.py)'
-    else:
-        feats, src = [], 'none'
+    feats, src, fmap = key_features(clouds, recorded, calibration=cal, field=fld,
+                                    pose_bag=pose_bag, truth=truth, say=say)
     feats = match_truth(feats, truth)
     matched = [f for f in feats if 'error' in f]
     ftext = [f'Source: {src}. Coordinates in world (the GCS), uncertainties 1 sigma.', '',
