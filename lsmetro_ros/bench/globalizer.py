@@ -201,11 +201,11 @@ def _core_in_subprocess(n: int, repeat: int, uncertainty: str, threads: int | No
 
 def transport_env(transport: str) -> dict[str, str]:
     """Environment variables selecting ``transport`` for the DDS processes."""
-    from lsmetro_ros.nodes.globalizer import dds_profile_env
+    from lsmetro_ros.nodes._dds import profile_env
 
     env = {}
     if transport == 'default':
-        env.update(dds_profile_env())
+        env.update(profile_env())
     elif transport == 'builtin':
         env['LSMETRO_DDS_PROFILE'] = 'none'
     elif transport in ('shm', 'large_data', 'udpv4'):
@@ -237,7 +237,9 @@ def _write_extrinsics(tmp: Path) -> tuple[Path, Path]:
     return calib, field, T
 
 
-def _dds_run(kind: str, args, tmp: Path, env: dict) -> dict:
+def _dds_run(kind: str, args, tmp: Path, env: dict, watch=None) -> dict:
+    """One publisher -> ``kind`` node -> subscriber run; ``watch(procs)`` (optional) is
+    called with the three processes [node, subscriber, publisher] once they are started."""
     calib, field, _ = _write_extrinsics(tmp)
     out_topic = '/global/points' if kind == 'globalizer' else '/relay/points'
     result = tmp / f'{kind}_result.json'
@@ -270,6 +272,8 @@ def _dds_run(kind: str, args, tmp: Path, env: dict) -> dict:
         pub = subprocess.Popen(me + ['--role', 'pub'] + common, env=full_env,
                                stderr=subprocess.PIPE)
         procs.append(pub)
+        if watch is not None:
+            watch(procs)
         try:
             procs[1].wait(timeout=args.timeout + 30)
         except subprocess.TimeoutExpired:
@@ -381,9 +385,10 @@ def _pub_main(a) -> int:
 
     from lsmetro_ros.io.messages import pose_to_msg
     from lsmetro_ros.nodes import _common as C
-    from lsmetro_ros.nodes.globalizer import apply_dds_profile, publish_serialized
+    from lsmetro_ros.nodes import _dds
+    from lsmetro_ros.nodes.globalizer import publish_serialized
 
-    apply_dds_profile()
+    _dds.apply()
     rclpy.init()
     node = rclpy.create_node('bench_publisher')
     try:
@@ -439,10 +444,10 @@ def _sub_main(a) -> int:
     from sensor_msgs.msg import PointCloud2
 
     from lsmetro_ros.nodes import _common as C
+    from lsmetro_ros.nodes import _dds
     from lsmetro_ros.nodes._serialized import serialized_take_executor, take_in_place
-    from lsmetro_ros.nodes.globalizer import apply_dds_profile
 
-    apply_dds_profile()
+    _dds.apply()
     rclpy.init()
     node = rclpy.create_node('bench_subscriber')
     ex = serialized_take_executor()

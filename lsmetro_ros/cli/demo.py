@@ -364,6 +364,9 @@ def _wait_until_subscribed(procs, wanted: dict[str, int], *, timeout_s: float,
     from rclpy.context import Context
     from rclpy.node import Node
 
+    from lsmetro_ros.nodes import _dds
+
+    _dds.apply()    # the package's DDS set-up (loopback profile, security) before init
     ctx = Context()
     rclpy.init(args=[], context=ctx)
     try:
@@ -398,7 +401,9 @@ def _wait_for_pipeline(n_clouds: int, *, start_ns: int, timeout_s: float, log) -
     from rosgraph_msgs.msg import Clock
 
     from lsmetro_ros.nodes import _common as C
+    from lsmetro_ros.nodes import _dds
 
+    _dds.apply()    # the package's DDS set-up (loopback profile, security) before init
     ctx = Context()
     rclpy.init(args=[], context=ctx)
     seen: dict[str, dict[str, str]] = {}

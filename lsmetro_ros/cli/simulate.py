@@ -170,6 +170,9 @@ def _run_graph(cell, out: Path, *, scenario, seed, rate, end_time, max_points, g
     def P(**kw):
         return [Parameter(k, value=v) for k, v in kw.items()]
 
+    from lsmetro_ros.nodes import _dds
+
+    _dds.apply()    # the package's DDS set-up (loopback profile, security) before init
     context = Context()
     rclpy.init(args=[], context=context)
     nodes = []

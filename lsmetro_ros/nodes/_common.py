@@ -289,6 +289,9 @@ def run_node(node_cls, args=None) -> int:
     from lsmetro_ros.errors import LsmetroError
 
     name = node_cls.__module__.rsplit('.', 1)[-1]
+    from lsmetro_ros.nodes import _dds
+
+    _dds.prepare(name)      # transport profile, security, allocator: before rclpy.init
     rclpy.init(args=args)
     node = executor = None
     code = 0

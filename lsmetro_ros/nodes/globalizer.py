@@ -22,7 +22,6 @@ import os
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 import struct
 import time
-from pathlib import Path
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -64,56 +63,6 @@ DEFAULTS = {
     'compute_threads': _affine_jit.DEFAULT_THREADS,
 }
 _PRECISION = {'float64': 'f8', 'float32': 'f4'}
-
-
-DDS_PROFILE = 'lsmetro_fastdds.xml'
-
-
-def dds_profile_path() -> Path | None:
-    """The package's Fast DDS transport profile (config/dds/), installed or in the source tree."""
-    from lsmetro_ros.sim.scenario import config_dir
-
-    path = config_dir() / 'dds' / DDS_PROFILE
-    return path if path.is_file() else None
-
-
-def dds_profile_env() -> dict[str, str]:
-    """``FASTDDS_DEFAULT_PROFILES_FILE`` of the package's profile, unless the user chose one
-    (``FASTDDS_DEFAULT_PROFILES_FILE`` set) or opted out (``LSMETRO_DDS_PROFILE=none``),
-    or the RMW is not Fast DDS; ``LSMETRO_DDS_PROFILE=PATH`` picks another file."""
-    choice = os.environ.get('LSMETRO_DDS_PROFILE', '')
-    if choice == 'none' or 'FASTDDS_DEFAULT_PROFILES_FILE' in os.environ:
-        return {}
-    if os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
-        return {}
-    path = Path(choice) if choice else dds_profile_path()
-    return {'FASTDDS_DEFAULT_PROFILES_FILE': str(path)} if path else {}
-
-
-def apply_dds_profile() -> None:
-    """Put :func:`dds_profile_env` into this process' environment (before ``rclpy.init``),
-    and :func:`tune_malloc` (unless ``LSMETRO_MALLOC_TUNING=0``)."""
-    os.environ.update(dds_profile_env())
-    if os.environ.get('LSMETRO_MALLOC_TUNING', '1') != '0':
-        tune_malloc()
-
-
-def tune_malloc() -> bool:
-    """Keep big buffers on glibc's heap (no ``mmap`` per allocation, no trimming): every
-    30 MB message that rclpy and the RMW allocate per cloud (the received bytes, the
-    ``std::string`` of a serialised publish) then reuses warm pages instead of page-faulting
-    fresh ones. Returns False where glibc's ``mallopt`` is not available."""
-    import ctypes
-    import ctypes.util
-
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library('c') or 'libc.so.6')
-        m_trim_threshold, m_mmap_max = -1, -4
-        ok = libc.mallopt(m_mmap_max, 0) == 1
-        ok = libc.mallopt(m_trim_threshold, 1 << 30) == 1 and ok
-        return ok
-    except (OSError, AttributeError):
-        return False
 
 
 def load_extrinsics(calibration_file: str, field_file: str) -> G.Extrinsics:
@@ -338,8 +287,7 @@ class GlobalizerNode(Node):
 
 
 def main(args=None) -> int:
-    apply_dds_profile()
-    return C.run_node(GlobalizerNode, args)
+    return C.run_node(GlobalizerNode, args)     # with nodes/_dds.prepare
 
 
 if __name__ == '__main__':

@@ -198,9 +198,9 @@ def main(args=None):
     import sys
 
     from lsmetro_ros.errors import LsmetroError
-    from lsmetro_ros.nodes.globalizer import apply_dds_profile
+    from lsmetro_ros.nodes import _dds
 
-    apply_dds_profile()
+    _dds.prepare('player')
     rclpy.init(args=args)
     node = None
     try:

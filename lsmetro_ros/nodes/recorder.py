@@ -198,6 +198,9 @@ def main(args=None) -> None:
 
     from rclpy.signals import SignalHandlerOptions
 
+    from lsmetro_ros.nodes import _dds
+
+    _dds.prepare('recorder')    # transport profile, security, allocator: before rclpy.init
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = []
 

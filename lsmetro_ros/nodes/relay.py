@@ -43,10 +43,7 @@ class RelayNode(Node):
 
 
 def main(args=None) -> int:
-    from lsmetro_ros.nodes.globalizer import apply_dds_profile
-
-    apply_dds_profile()
-    return C.run_node(RelayNode, args)
+    return C.run_node(RelayNode, args)     # with nodes/_dds.prepare
 
 
 if __name__ == '__main__':
