@@ -104,7 +104,7 @@ def load_graph(path, *, overrides: dict[str, Any] | None = None) -> dict[str, An
 
 
 def _resolve_file(graph_path: Path, name: str, key: str) -> Path:
-    from lsmetro_ros.sim.scenario import config_dir
+    from lsmetro_ros.paths import config_dir
 
     p = Path(name)
     for cand in ([p] if p.is_absolute() else [graph_path.parent / p, config_dir() / p,

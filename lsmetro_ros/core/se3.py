@@ -190,14 +190,13 @@ def boxminus_fast(T_a_b, T0_a_b) -> np.ndarray:
 
 def _compose_jacobians(T_a_b, T_b_c):
     """Jacobians of ``T_a_c = T_a_b @ T_b_c`` w.r.t. the two perturbations (6x6 each)."""
-    R_ab, t_ab = T_a_b[:3, :3], T_a_b[:3, 3]
+    R_ab = T_a_b[:3, :3]
     t_bc = T_b_c[:3, 3]
     J1 = np.eye(6)
     J1[:3, 3:] = -skew(R_ab @ t_bc)
     J2 = np.zeros((6, 6))
     J2[:3, :3] = R_ab
     J2[3:, 3:] = R_ab
-    del t_ab
     return J1, J2
 
 

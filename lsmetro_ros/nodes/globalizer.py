@@ -71,7 +71,7 @@ DDS_PROFILE = 'lsmetro_fastdds.xml'
 
 def dds_profile_path() -> Path | None:
     """The package's Fast DDS transport profile (config/dds/), installed or in the source tree."""
-    from lsmetro_ros.sim.scenario import config_dir
+    from lsmetro_ros.paths import config_dir
 
     path = config_dir() / 'dds' / DDS_PROFILE
     return path if path.is_file() else None

@@ -23,36 +23,17 @@ from scipy.spatial.transform import Rotation
 from lsmetro_ros.core.se3 import check_transform, make_transform
 from lsmetro_ros.errors import FileFormatError, InputError
 from lsmetro_ros.io.fileio import load_yaml
+from lsmetro_ros.paths import config_dir
 
 SCENARIO_FORMAT = 'lsmetro-scenario'
 INSTRUMENT_FORMAT = 'lsmetro-instrument'
 VERSION = 1
 
-_CONFIG = Path(__file__).resolve().parents[2] / 'config'
 
 #: tracker ``kind`` codes of docs/interfaces.md
 KINDS = {'gcp': 0, 'ics': 1, 'mnct': 2, 'artifact_sphere': 3, 'monument': 4}
 ELEMENT_TYPES = ('nest', 'ceramic_sphere', 'tooling_ball', 'plane_patch', 'cylinder')
 INSTRUMENT_TYPES = ('laser_tracker', 'igps', 'structured_light_scanner', 'agv_robot')
-
-
-def config_dir() -> Path:
-    """The package's ``config/`` folder: the source tree (editable install), else the
-    installed share folder (``share/lsmetro_ros/config``: colcon through the ament index,
-    or pip's data files under ``sys.prefix``)."""
-    if _CONFIG.is_dir():
-        return _CONFIG
-    candidates = []
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        candidates.append(Path(get_package_share_directory('lsmetro_ros')) / 'config')
-    except Exception:  # noqa: BLE001 - no ament index, or the package is not in it
-        pass
-    import sys
-
-    candidates.append(Path(sys.prefix) / 'share' / 'lsmetro_ros' / 'config')
-    return next((c for c in candidates if c.is_dir()), _CONFIG)
 
 
 def _resolve(name_or_path, sub: str) -> Path:

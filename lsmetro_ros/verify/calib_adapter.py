@@ -16,8 +16,6 @@ MNCT_METHODS = ('conventional', 'rlshs-mnct', 'lsmetro')
 
 def rlshs_calibrations(seed: int, cfg: dict, say, *, tracker_noise_scale: float = 1.0,
                        quick: bool = False) -> tuple[dict, list[str]]:
-    if not cm.available('core.calibration'):
-        return {}, ['not available: calibration pipeline (lsmetro_ros/core/calibration.py)']
     from lsmetro_ros.core import calibration as ca
     from lsmetro_ros.sim.cell import Cell
 

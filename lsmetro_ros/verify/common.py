@@ -8,7 +8,6 @@ method, ours with the project's method (``lsmetro``) and the CRLB where one appl
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,7 +17,7 @@ import numpy as np
 
 from lsmetro_ros.core.plain import to_plain as _plain
 from lsmetro_ros.errors import FileFormatError, InputError
-from lsmetro_ros.sim.scenario import config_dir
+from lsmetro_ros.paths import config_dir
 
 CONFIG_DIR = config_dir() / 'verify'
 
@@ -60,23 +59,6 @@ def _num(x):
 def missing(paper: str, metric: str, paper_value, what: str, unit: str = 'mm') -> Row:
     """A row that could not be computed: ``note = 'not available: <what>'``."""
     return Row(paper, metric, paper_value, None, None, None, unit, f'not available: {what}')
-
-
-def available(module: str) -> bool:
-    """Whether ``lsmetro_ros.<module>`` exists in this tree (pieces land at different times)."""
-    try:
-        return importlib.util.find_spec(f'lsmetro_ros.{module}') is not None
-    except ModuleNotFoundError:
-        return False
-
-
-def scenario_available(name: str) -> bool:
-    from lsmetro_ros.sim.scenario import load_scenario
-    try:
-        load_scenario(name)
-        return True
-    except Exception:  # noqa: BLE001 - any failure means "not usable here"
-        return False
 
 
 def load_config(name_or_path: str) -> dict[str, Any]:
