@@ -1,7 +1,7 @@
 """Chen and iGPS reproductions, reduced: rows computed from runs, seeds move them."""
 import numpy as np
 
-from lsmetro_ros.verify import chen, igps
+from lsmetro_ros.reproduce import chen, igps
 from lsmetro_ros.verify import common as cm
 
 

@@ -4,8 +4,8 @@ import json
 import numpy as np
 import pytest
 
+from lsmetro_ros.reproduce import rlshs
 from lsmetro_ros.verify import common as cm
-from lsmetro_ros.verify import rlshs
 
 KEYS = {'paper', 'metric', 'unit', 'paper_value', 'paper_method', 'lsmetro', 'crlb'}
 

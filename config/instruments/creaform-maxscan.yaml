@@ -6,7 +6,7 @@ source: >-
   Chen et al. section 2.1: crosshair laser, two cameras, resolution 0.1 mm, accuracy up to
   0.05 mm. A scanning station is modelled as one view of 0.7 x 0.5 m (assumption: the area
   swept at one station), read as 2 sigma. The scanner's own registration of its frames
-  (self-positioning, below) is not part of the view: verify/chen.py places the points of a
+  (self-positioning, below) is not part of the view: reproduce/chen.py places the points of a
   view with it (sim/selfpos.py).
 coverage_k: 2
 fov_m: [0.70, 0.50]

@@ -191,7 +191,7 @@ PAPER = {  # RLSHS Fig. 11 (mm, mean calibration error) and iGPS Table 2 (mm, me
 def _igps_heldout(seed, Ts, reports, grid_spacing, max_points) -> None:
     """iGPS §5.1: the paper measure on the seed's verification run (the board elsewhere), not
     on the probed sphere the calibration was fitted to (kept as ``..._in_sample_mm``)."""
-    from lsmetro_ros.verify.igps import heldout_calibration_errors
+    from lsmetro_ros.reproduce.igps import heldout_calibration_errors
 
     ho = heldout_calibration_errors(seed, Ts, grid_spacing_m=grid_spacing,
                                     max_points=max_points)

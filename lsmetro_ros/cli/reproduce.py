@@ -62,18 +62,18 @@ def run(args) -> int:
 
     cfg = args.config or args.paper
     if args.paper == 'rlshs':
-        from lsmetro_ros.verify import rlshs
+        from lsmetro_ros.reproduce import rlshs
         rows = rlshs.reproduce(args.out, seeds=args.seeds, quick=args.quick,
                                whatif_seeds=args.whatif_seeds, config=cfg,
                                first_seed=args.first_seed,
                                tracker_noise_scale=args.noise_scale, say=say)[0]
     elif args.paper == 'chen':
-        from lsmetro_ros.verify import chen
+        from lsmetro_ros.reproduce import chen
         rows = chen.reproduce(args.out, seeds=args.seeds, quick=args.quick, config=cfg,
                               first_seed=args.first_seed, noise_scale=args.noise_scale,
                               say=say)[0]
     else:
-        from lsmetro_ros.verify import igps
+        from lsmetro_ros.reproduce import igps
         rows = igps.reproduce(args.out, seeds=args.seeds, quick=args.quick, config=cfg,
                               first_seed=args.first_seed, noise_scale=args.noise_scale,
                               say=say)[0]

@@ -80,12 +80,12 @@ def run(args) -> int:
                                method=args.method, config=args.config or 'rlshs',
                                mpe_limit_mm=args.mpe, progress=say)
     elif name == 'lengths':
-        from lsmetro_ros.verify import chen
+        from lsmetro_ros.reproduce import chen
         res = chen.lengths_test(bag=args.bag, scenario=args.scenario, seed=args.seed,
                                 config=args.config or 'chen', mpe_limit_mm=args.mpe,
                                 progress=say)
     else:
-        from lsmetro_ros.verify import igps
+        from lsmetro_ros.reproduce import igps
         res = igps.igps_test(bag=args.bag, scenario=args.scenario, seed=args.seed,
                              config=args.config or 'igps', mpe_limit_mm=args.mpe, progress=say)
     print(format_result(res))

@@ -70,7 +70,8 @@ def sse_test(*, bag=None, scenario: str | None = 'rlshs-sse', seed: int = 1,
              progress=None) -> dict[str, Any]:
     """The SSE acceptance test (see :data:`SSE_PROCEDURE`); ``plate_aid`` refines the pose
     shots of each placement with the tool's plate (the config's flatness)."""
-    from lsmetro_ros.verify import rlshs, sse
+    from lsmetro_ros.reproduce import rlshs
+    from lsmetro_ros.verify import sse
 
     cfg = cm.load_config(config)
     sc = rlshs.sse_config(cfg)

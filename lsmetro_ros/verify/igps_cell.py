@@ -60,8 +60,9 @@ def sse_test(*, bag, field_file=None, calib_file=None, config: str = 'igps-cell'
     the field must hold the station ``igps``.  Returns the dict of
     :func:`lsmetro_ros.verify.acceptance.sse_result`."""
     from lsmetro_ros.errors import InputError
+    from lsmetro_ros.reproduce import rlshs
     from lsmetro_ros.verify import acceptance as ac
-    from lsmetro_ros.verify import rlshs, sse
+    from lsmetro_ros.verify import sse
 
     cfg = cm.load_config(config)
     sc = rlshs.sse_config(cfg)
@@ -116,7 +117,7 @@ def verify_and_report(out_dir, *, field_file, calib_file, field_report=None,
     'rows'}`` (mm where named)."""
     from lsmetro_ros.io.extrinsics import read_calibration, read_field
     from lsmetro_ros.report.writer import write_report
-    from lsmetro_ros.verify import igps as ig
+    from lsmetro_ros.reproduce import igps as ig
     from lsmetro_ros.verify import inspection as insp
 
     say = progress or (lambda m: None)

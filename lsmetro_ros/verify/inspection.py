@@ -332,8 +332,8 @@ def verify_and_report(out_dir, *, field_file, calib_file, inspection_bag=None,
     from lsmetro_ros.core.verify import transfer_check
     from lsmetro_ros.io.extrinsics import read_calibration, read_field
     from lsmetro_ros.report.writer import write_report
+    from lsmetro_ros.reproduce import rlshs
     from lsmetro_ros.verify import acceptance as ac
-    from lsmetro_ros.verify import rlshs
 
     say = progress or (lambda m: None)
     fld, cal = read_field(field_file), read_calibration(calib_file)
