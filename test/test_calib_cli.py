@@ -19,7 +19,7 @@ def cell_events():
 
 
 def test_calibrate_writes_file_and_report(tmp_path, monkeypatch, cell_events):
-    import lsmetro_ros.cli.calibrate as cc
+    import lsmetro_ros.pipeline.calibrate as cc
     from lsmetro_ros.io.fileio import write_yaml_atomic
 
     events, certs, truth = cell_events

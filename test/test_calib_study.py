@@ -2,7 +2,7 @@
 seed of the simulated cells (default run: the module fixtures of the method tests)."""
 import pytest
 
-from lsmetro_ros.cli.calibrate import study
+from lsmetro_ros.pipeline.calibrate import study
 
 
 @pytest.mark.slow
@@ -46,7 +46,7 @@ def test_paired_differences_per_seed():
     gives the mean and standard error of the per-seed differences."""
     import numpy as np
 
-    from lsmetro_ros.cli.calibrate import _paired
+    from lsmetro_ros.pipeline.calibrate import _paired
 
     def rep(seed, ce, floor):
         return {'seed': seed, 'calibration_error_mm': {'mean': ce},

@@ -99,7 +99,7 @@ def test_igps_cell_quick_computed_and_fails_with_a_wrong_calibration(tmp_path):
                              '--out', str(tmp_path / 'field1'), '--seed', '1', '--rate', '10',
                              '--quiet'], capture_output=True, text=True, timeout=300)
     assert env_rc.returncode == 0, env_rc.stderr[-2000:]
-    from lsmetro_ros.cli.field import align_igps_bag
+    from lsmetro_ros.pipeline.field import align_igps_bag
     rep1 = align_igps_bag(tmp_path / 'field1', tmp_path / 'field1.yaml')
     rep0 = json.loads((out / 'field_report.json').read_text())
     assert rep1['alignment_error_mm']['mean'] != rep0['alignment_error_mm']['mean']

@@ -171,7 +171,7 @@ def test_cli_errors_name_the_file(tmp_path, capsys):
 
 def test_study_reduced_form():
     """The 20-seed reproduction's reduced form (the full one is marked slow)."""
-    from lsmetro_ros.cli.field import study
+    from lsmetro_ros.pipeline.field import study
 
     res = study(seeds=2, gross=0.02)
     assert res['checks']['all_gross_errors_found']
@@ -181,7 +181,7 @@ def test_study_reduced_form():
 
 @pytest.mark.slow
 def test_study_20_seeds_meets_the_targets():
-    from lsmetro_ros.cli.field import study
+    from lsmetro_ros.pipeline.field import study
 
     seeds = 20 if full_size() else 20
     res = study(seeds=seeds, gross=0.02)

@@ -1,4 +1,4 @@
-"""report/: the report directory is replaced whole; md/html/json agree; figures render."""
+"""report/: the report's files are replaced together; md/html/json agree; figures render."""
 import json
 
 import numpy as np
@@ -27,9 +27,10 @@ def _write(out, value, figs=True):
 def test_report_written_and_replaced_atomically(tmp_path):
     out = tmp_path / 'rep'
     _write(out, 0.1)
-    (out / 'stale.txt').write_text('x')
+    (out / 'mine.txt').write_text('x')
     _write(out, 0.2, figs=False)
-    assert not (out / 'stale.txt').exists() and not (out / 'e.png').exists()
+    # the old report's own figure goes, a file someone else put there stays (issue 10)
+    assert (out / 'mine.txt').exists() and not (out / 'e.png').exists()
     res = json.loads((out / 'results.json').read_text())
     assert res['rows'][0]['paper_method'] == 0.2 and res['rows'][1]['lsmetro'] is None
     assert res['rows'][1]['note'] == 'not available: no scenario'

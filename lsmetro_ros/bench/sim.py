@@ -31,8 +31,8 @@ def add_arguments(parser) -> None:
 def run(args) -> dict:
     import sys
 
-    from lsmetro_ros.cli.simulate import simulate
     from lsmetro_ros.nodes import _common as C
+    from lsmetro_ros.nodes._simgraph import simulate
     from lsmetro_ros.sim.scenario import list_scenarios
 
     names = args.scenarios or list_scenarios()

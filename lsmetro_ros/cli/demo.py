@@ -42,7 +42,9 @@ reports, ``bags/`` (survey, calibration run, raw and globalized inspection, SSE 
 ``logs/`` of the node processes, ``summary.json``.
 
 Every step prints progress; the run can be repeated over its old output (each step's
-files are replaced atomically, its bags rewritten).  Example::
+files are replaced atomically, its bags rewritten; ``summary.json`` is written last, when
+the whole job is done).  A non-empty ``OUT`` that the demo did not make is refused unless
+``--force``, and even then only the demo's own files in it are replaced.  Example::
 
     lsmetro demo --out demo_out
     lsmetro demo --out demo_out --seed 3
@@ -52,7 +54,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -102,6 +103,9 @@ def register(sub) -> None:
     p.add_argument('--rate', type=float, default=50.0,
                    help='sim seconds per wall second of the live steps (default 50; the igps '
                         'cell caps its calibration run at 10)')
+    p.add_argument('--force', action='store_true',
+                   help="write into a non-empty DIR the demo did not make (only the demo's "
+                        'files in it are replaced)')
     p.add_argument('--quick', action='store_true',
                    help='igps cell only: each step\'s plan simulated up to a cut-off (fewer '
                         'scans)')
@@ -125,24 +129,32 @@ def _cli(argv: list[str], step: str) -> None:
         raise DemoError(f'step {step}: `lsmetro {" ".join(argv)}` exited with {rc}')
 
 
-def _fresh(path: Path) -> Path:
-    """Remove an old output of this demo (a directory or file it made) before rewriting."""
-    if path.is_dir():
-        shutil.rmtree(path)
-    elif path.exists():
-        path.unlink()
-    return path
+#: what the demo writes into OUT (its manifest, io/outputs.py); summary.json first: it is
+#: removed at the start of a run and written only when the job is done
+ENTRIES = ('summary.json', 'field.yaml', 'field_report.json', 'calibration.yaml',
+           'calibration_report.json', 'bags', 'logs', 'report')
+
+
+def _claim(out, force: bool) -> Path:
+    """``OUT`` made (or reused) for the demo; its ``bags/`` and ``logs/`` folders."""
+    from lsmetro_ros.io.outputs import claim_dir
+    from lsmetro_ros.verify.common import DEMO_COMMAND
+
+    out = claim_dir(out, command=DEMO_COMMAND, entries=ENTRIES, force=force)
+    (out / 'bags').mkdir(exist_ok=True)
+    (out / 'logs').mkdir(exist_ok=True)
+    return out
 
 
 def run(args) -> int:
     summary = run_demo(args.out, cell=args.scenario, seed=args.seed, rate=args.rate,
-                       quick=args.quick)
+                       quick=args.quick, force=args.force)
     print(format_summary(summary))
     return 0 if summary.get('passed', False) else 1
 
 
 def run_demo(out, *, cell: str = 'rlshs', seed: int = 0, rate: float = 50.0,
-             quick: bool = False) -> dict[str, Any]:
+             quick: bool = False, force: bool = False) -> dict[str, Any]:
     """Run the four steps into ``out``; returns the summary (also ``out/summary.json``)."""
     from lsmetro_ros.io.fileio import write_json_atomic
 
@@ -150,13 +162,12 @@ def run_demo(out, *, cell: str = 'rlshs', seed: int = 0, rate: float = 50.0,
         raise InputError('--scenario', f'one of {sorted(CELLS)}', cell)
     spec = CELLS[cell]
     if spec.get('kind') == 'igps':
-        return run_igps_demo(out, spec, cell=cell, seed=seed, rate=rate, quick=quick)
+        return run_igps_demo(out, spec, cell=cell, seed=seed, rate=rate, quick=quick,
+                             force=force)
     if quick:
         raise InputError('--quick', 'the igps cell (the rlshs cell has no reduced form)', cell)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _claim(out, force)
     bags = out / 'bags'
-    bags.mkdir(exist_ok=True)
     log = _Log()
     timings: dict[str, float] = {}
     s = str(seed)
@@ -164,7 +175,7 @@ def run_demo(out, *, cell: str = 'rlshs', seed: int = 0, rate: float = 50.0,
     # 1. field ---------------------------------------------------------------------------
     t = time.monotonic()
     log(f'1/4 field: simulating the survey ({spec["field"]}) through DDS')
-    _cli(['simulate', spec['field'], '--out', str(_fresh(bags / 'field')), '--seed', s,
+    _cli(['simulate', spec['field'], '--out', str(bags / 'field'), '--seed', s,
           '--rate', str(rate), '--force', '--quiet'], 'field (simulate)')
     log('1/4 field: network adjustment (lsmetro, datum station 1)')
     _cli(['field', 'build', str(bags / 'field'), '--out', str(out / 'field.yaml'),
@@ -174,7 +185,7 @@ def run_demo(out, *, cell: str = 'rlshs', seed: int = 0, rate: float = 50.0,
     # 2. calibration ---------------------------------------------------------------------
     t = time.monotonic()
     log(f'2/4 calibration: simulating the MNCT run ({spec["calibration"]})')
-    _cli(['simulate', spec['calibration'], '--out', str(_fresh(bags / 'calibration')),
+    _cli(['simulate', spec['calibration'], '--out', str(bags / 'calibration'),
           '--seed', s, '--rate', str(rate), '--force', '--quiet'], 'calibration (simulate)')
     log(f'2/4 calibration: T_ics_scanner by method {spec["calibration_method"]}')
     _cli(['calibrate', spec['calibration_method'], str(bags / 'calibration'),
@@ -192,9 +203,9 @@ def run_demo(out, *, cell: str = 'rlshs', seed: int = 0, rate: float = 50.0,
     # 4. verification and report -----------------------------------------------------------
     t = time.monotonic()
     log(f'4/4 verification: sphere spacing ({spec["sse"]}), transfer, key features')
-    _cli(['simulate', spec['sse'], '--out', str(_fresh(bags / 'sse')), '--seed', s,
+    _cli(['simulate', spec['sse'], '--out', str(bags / 'sse'), '--seed', s,
           '--rate', str(rate), '--force', '--quiet'], 'verification (simulate SSE)')
-    verification = verify_and_report(out, spec, live, seed=seed, log=log)
+    verification = verify_and_report(out, spec, live, seed=seed, log=log, force=force)
     timings['verification_s'] = time.monotonic() - t
 
     summary = {'cell': cell, 'seed': seed, 'out': str(out), 'timings_s': timings,
@@ -204,14 +215,12 @@ def run_demo(out, *, cell: str = 'rlshs', seed: int = 0, rate: float = 50.0,
 
 
 def run_igps_demo(out, spec: dict, *, cell: str, seed: int, rate: float,
-                  quick: bool = False) -> dict[str, Any]:
+                  quick: bool = False, force: bool = False) -> dict[str, Any]:
     """The four steps on the iGPS cell (see the module docstring)."""
     from lsmetro_ros.io.fileio import write_json_atomic
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _claim(out, force)
     bags = out / 'bags'
-    bags.mkdir(exist_ok=True)
     log = _Log()
     timings: dict[str, float] = {}
     s = str(seed)
@@ -222,7 +231,7 @@ def run_igps_demo(out, spec: dict, *, cell: str, seed: int, rate: float,
         f'{"; quick: plans cut short" if quick else ""}')
 
     def sim(step, scenario, bag):
-        argv = ['simulate', scenario, '--out', str(_fresh(bag)), '--seed', s, '--rate',
+        argv = ['simulate', scenario, '--out', str(bag), '--seed', s, '--rate',
                 str(rates.get(step, rate)), '--force', '--quiet']
         if cut.get(step):
             argv += ['--end-time', str(cut[step])]
@@ -259,7 +268,7 @@ def run_igps_demo(out, spec: dict, *, cell: str, seed: int, rate: float,
     t = time.monotonic()
     log(f'4/4 verification: sphere spacing through the iGPS chain ({spec["sse"]})')
     sim('sse', spec['sse'], bags / 'sse')
-    verification = verify_igps(out, spec, live, log=log)
+    verification = verify_igps(out, spec, live, log=log, force=force)
     timings['verification_s'] = time.monotonic() - t
 
     summary = {'cell': cell, 'seed': seed, 'out': str(out), 'rate': rate,
@@ -305,49 +314,57 @@ def run_live_inspection(out: Path, spec: dict, *, seed: int, rate: float, log,
                         end_time: float | None = None) -> dict:
     """Step 3: instruments (composed, with the raw recorder) + globalizer, feature_node and
     a second recorder as separate processes; returns counts and the feature list."""
-    from lsmetro_ros.cli.simulate import simulate
+    from lsmetro_ros.io.outputs import staged_dir
+    from lsmetro_ros.nodes._simgraph import simulate
+    from lsmetro_ros.verify.common import DEMO_COMMAND
 
     bags = out / 'bags'
-    raw_bag, global_bag = _fresh(bags / 'inspection'), _fresh(bags / 'inspection_global')
+    raw_bag, global_bag = bags / 'inspection', bags / 'inspection_global'
     logs = out / 'logs'
     logs.mkdir(exist_ok=True)
-    common = {'use_sim_time': True}
-    procs = [
-        _node_process('globalizer', {**common, 'calibration_file': str(out / 'calibration.yaml'),
-                                     'field_file': str(out / 'field.yaml'),
-                                     'max_pose_gap_s': spec.get('max_pose_gap_s',
-                                                                MAX_POSE_GAP_S),
-                                     'max_wait_s': 10.0, 'uncertainty': 'sigma',
-                                     **({'pose_topic': spec['pose_topic']}
-                                        if 'pose_topic' in spec else {})},
-                      logs / 'globalizer.log'),
-        _node_process('feature_node', {**common, 'sphere_radius_m': spec['sphere_radius_m'],
-                                       'calibration_file': str(out / 'calibration.yaml'),
-                                       'field_file': str(out / 'field.yaml'),
-                                       **({'station': spec['station']}
-                                          if 'station' in spec else {})},
-                      logs / 'feature_node.log'),
-        _node_process('recorder', {**common, 'output': str(global_bag),
-                                   'topics': "['/global/points','/global/scanner_pose',"
-                                             "'/features/spheres','/features/holes',"
-                                             "'/features/markers']"},
-                      logs / 'recorder.log'),
-    ]
-    try:
-        # the three processes are up and subscribed before the cell starts (a fixed sleep lost
-        # the first clouds when a node started slowly on a loaded machine)
-        _wait_until_subscribed(procs, {'/scanner/points': 1,
-                                       spec.get('pose_topic', '/tracker/ics_pose'): 1,
-                                       '/global/points': 2}, timeout_s=90.0, logs=logs)
-        res = simulate(spec['inspection'], raw_bag, seed=seed, rate=rate, force=True,
-                       progress=False, **({'end_time': end_time} if end_time else {}))
-        log(f'3/4 inspection: instruments done ({res["messages"]} messages recorded); '
-            'waiting for the globalizer and the feature node')
-        n_clouds = int(res['counts'].get('/scanner/points', 0))
-        status = _wait_for_pipeline(n_clouds, start_ns=int(res['sim_duration_s'] * 1e9),
-                                    timeout_s=120.0, log=log)
-    finally:
-        _stop(procs)
+    # the recorder process writes a staged bag, renamed into place once the step is done
+    with staged_dir(global_bag, command=DEMO_COMMAND, force=True, make=False,
+                    reuse=False) as global_stage:
+        common = {'use_sim_time': True}
+        calib_file, field_file = str(out / 'calibration.yaml'), str(out / 'field.yaml')
+        procs = [
+            _node_process('globalizer', {**common, 'calibration_file': calib_file,
+                                         'field_file': field_file,
+                                         'max_pose_gap_s': spec.get('max_pose_gap_s',
+                                                                    MAX_POSE_GAP_S),
+                                         'max_wait_s': 10.0, 'uncertainty': 'sigma',
+                                         **({'pose_topic': spec['pose_topic']}
+                                            if 'pose_topic' in spec else {})},
+                          logs / 'globalizer.log'),
+            _node_process('feature_node', {**common, 'sphere_radius_m': spec['sphere_radius_m'],
+                                           'calibration_file': str(out / 'calibration.yaml'),
+                                           'field_file': str(out / 'field.yaml'),
+                                           **({'station': spec['station']}
+                                              if 'station' in spec else {})},
+                          logs / 'feature_node.log'),
+            _node_process('recorder', {**common, 'output': str(global_stage),
+                                       'topics': "['/global/points','/global/scanner_pose',"
+                                                 "'/features/spheres','/features/holes',"
+                                                 "'/features/markers']"},
+                          logs / 'recorder.log'),
+        ]
+        try:
+            # the three processes are up and subscribed before the cell starts (a fixed sleep
+            # lost the first clouds when a node started slowly on a loaded machine)
+            _wait_until_subscribed(procs, {'/scanner/points': 1,
+                                           spec.get('pose_topic', '/tracker/ics_pose'): 1,
+                                           '/global/points': 2}, timeout_s=90.0, logs=logs)
+            res = simulate(spec['inspection'], raw_bag, seed=seed, rate=rate, force=True,
+                           progress=False, **({'end_time': end_time} if end_time else {}))
+            log(f'3/4 inspection: instruments done ({res["messages"]} messages recorded); '
+                'waiting for the globalizer and the feature node')
+            n_clouds = int(res['counts'].get('/scanner/points', 0))
+            status = _wait_for_pipeline(n_clouds, start_ns=int(res['sim_duration_s'] * 1e9),
+                                        timeout_s=120.0, log=log)
+        finally:
+            _stop(procs)
+        if not global_stage.is_dir():
+            raise DemoError(f'step inspection: the recorder wrote no bag (see {logs})')
     from lsmetro_ros.io.bag import bag_info
 
     info = bag_info(global_bag)
@@ -448,7 +465,8 @@ def _wait_for_pipeline(n_clouds: int, *, start_ns: int, timeout_s: float, log) -
 
 # --- step 4 -----------------------------------------------------------------------------
 
-def verify_and_report(out: Path, spec: dict, live: dict, *, seed: int, log) -> dict:
+def verify_and_report(out: Path, spec: dict, live: dict, *, seed: int, log,
+                      force: bool = False) -> dict:
     """Step 4: SSE and transfer (lsmetro_ros.verify), key features against truth, report."""
     from lsmetro_ros.verify.inspection import verify_and_report as verify
 
@@ -456,7 +474,7 @@ def verify_and_report(out: Path, spec: dict, live: dict, *, seed: int, log) -> d
                  calib_file=out / 'calibration.yaml', inspection_bag=live['global_bag'],
                  truth=Path(live['raw_bag']) / 'truth.yaml',
                  field_report=out / 'field_report.json', sse_bag=out / 'bags' / 'sse',
-                 sse_seed=seed,
+                 sse_seed=seed, force=force,
                  progress=lambda m: log(f'4/4 {m}'))
     sse = res.get('sse') or {}
     transfer = res.get('transfer') or {}
@@ -465,7 +483,7 @@ def verify_and_report(out: Path, spec: dict, live: dict, *, seed: int, log) -> d
             'transfer': transfer, 'features': res.get('features')}
 
 
-def verify_igps(out: Path, spec: dict, live: dict, *, log) -> dict:
+def verify_igps(out: Path, spec: dict, live: dict, *, log, force: bool = False) -> dict:
     """Step 4 of the iGPS cell (lsmetro_ros.verify.igps_cell)."""
     from lsmetro_ros.verify.igps_cell import verify_and_report as verify
 
@@ -474,7 +492,7 @@ def verify_igps(out: Path, spec: dict, live: dict, *, log) -> dict:
                  calib_report=out / 'calibration_report.json',
                  inspection_bag=live['global_bag'], truth=Path(live['raw_bag']) / 'truth.yaml',
                  sse_bag=out / 'bags' / 'sse', live=live, config=spec['verify_config'],
-                 progress=lambda m: log(f'4/4 {m}'))
+                 force=force, progress=lambda m: log(f'4/4 {m}'))
     sse = res.get('sse') or {}
     return {'passed': bool(sse.get('passed', False)), 'report': str(out / 'report' / 'report.md'),
             'sse': sse, 'alignment': res.get('alignment'), 'calibration': res.get('calibration'),

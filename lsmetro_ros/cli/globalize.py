@@ -20,7 +20,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-POSE_TOPICS = ('/tracker/ics_pose', '/igps/sensor_pose')
+from lsmetro_ros.io.topics import POSE_TOPICS
 
 
 def register(sub) -> None:
@@ -29,7 +29,10 @@ def register(sub) -> None:
     p.add_argument('bag', metavar='BAG_DIR', help='input bag directory')
     p.add_argument('--calib', required=True, metavar='CALIB.yaml', help='calibration file')
     p.add_argument('--field', required=True, metavar='FIELD.yaml', help='field file')
-    p.add_argument('--out', required=True, metavar='OUT_DIR', help='output bag (must not exist)')
+    p.add_argument('--out', required=True, metavar='OUT_DIR',
+                   help='output bag (a new or empty folder, unless --force)')
+    p.add_argument('--force', action='store_true',
+                   help='write into a non-empty OUT_DIR (only the files of the bag are replaced)')
     p.add_argument('--cloud-topic', default='/scanner/points')
     p.add_argument('--pose-topic', default=None,
                    help=f'default: the one of {" / ".join(POSE_TOPICS)} in the bag')
@@ -48,9 +51,26 @@ def register(sub) -> None:
 
 
 def globalize_bag(bag, out, *, calib, field, cloud_topic='/scanner/points', pose_topic=None,
-                  config=None, progress=True) -> dict:
+                  config=None, progress=True, force: bool = False) -> dict:
     """Globalize ``bag`` into the new bag ``out``; returns the report (also written to
-    ``out/globalize.json``)."""
+    ``out/globalize.json``).  The bag is staged beside ``out`` and renamed into place when
+    complete (io/outputs.py): a failed run leaves no bag, a non-empty ``out`` is refused
+    unless ``force``, and so is an ``out`` inside an input."""
+    from lsmetro_ros.io.fileio import write_json_atomic
+    from lsmetro_ros.io.outputs import staged_dir
+
+    with staged_dir(out, command='lsmetro globalize', force=force, inputs=(bag, calib, field),
+                    make=False, reuse=False) as stage:
+        report = _globalize_into(bag, stage, calib=calib, field=field,
+                                 cloud_topic=cloud_topic, pose_topic=pose_topic,
+                                 config=config, progress=progress)
+        report['output'] = str(out)
+        write_json_atomic(stage / 'globalize.json', report)
+    return report
+
+
+def _globalize_into(bag, out, *, calib, field, cloud_topic, pose_topic, config,
+                    progress) -> dict:
     import json
     import time
     from pathlib import Path
@@ -143,7 +163,8 @@ def run(args) -> int:
         max_chi2=args.stability_chi2 if args.stability_chi2 > 0 else float('inf'),
         max_pending=1_000_000)
     rep = globalize_bag(args.bag, args.out, calib=args.calib, field=args.field,
-                        cloud_topic=args.cloud_topic, pose_topic=args.pose_topic, config=cfg)
+                        cloud_topic=args.cloud_topic, pose_topic=args.pose_topic, config=cfg,
+                        force=args.force)
     c = rep['counters']
     dropped = {k[len('dropped_'):]: v for k, v in c.items() if k.startswith('dropped_')}
     print(f'globalize: {c["published"]} of {rep["clouds_in"]} clouds into {args.out}'

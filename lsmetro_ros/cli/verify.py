@@ -69,6 +69,12 @@ def run(args) -> int:
 
     say = progress_printer(args.quiet)
     name = args.verify_test
+    if args.json:
+        from lsmetro_ros.io.outputs import check_files
+
+        check_files(args.json, inputs=(args.bag, getattr(args, 'field', None),
+                                       getattr(args, 'calib', None)),
+                    option='--json')
     if name == 'sse':
         res = ac.sse_test(bag=args.bag, scenario=args.scenario, seed=args.seed,
                           field_file=args.field, calib_file=args.calib,

@@ -1,7 +1,7 @@
 """``field_builder``: the large-scale measurement field, from a bag or from live measurements.
 
 With ``bag`` set, the node runs the same build as ``lsmetro field build`` (core/fieldbuild.py,
-cli/field.py) on that bag once, writes ``field_file`` (and ``report_file``) and publishes the
+pipeline/field.py) on that bag once, writes ``field_file`` (and ``report_file``) and publishes the
 result.  With ``bag`` empty it collects the GCP rows (kind 0) of ``/tracker/measurements``
 and builds when the survey is done: when ``expected_measurements`` rows have arrived, or when
 no new GCP row came for ``idle_timeout_s`` (node clock) after at least one per station.
@@ -101,7 +101,7 @@ class FieldBuilder(Node):
 
     def _build_from_bag(self) -> None:
         self._once.cancel()
-        from lsmetro_ros.cli.field import build_bag
+        from lsmetro_ros.pipeline.field import build_bag
 
         try:
             rep = build_bag(self.p['bag'], self.p['field_file'],
@@ -138,7 +138,6 @@ class FieldBuilder(Node):
             self._build_live()
 
     def _build_live(self) -> None:
-        from lsmetro_ros.cli.field import field_from_build, load_calibrations
         from lsmetro_ros.core.fieldbuild import (
             build_field,
             measurements_from_rows,
@@ -146,6 +145,7 @@ class FieldBuilder(Node):
         )
         from lsmetro_ros.io.extrinsics import write_field
         from lsmetro_ros.io.fileio import provenance, write_json_atomic
+        from lsmetro_ros.pipeline.field import field_from_build, load_calibrations
 
         try:
             meas = measurements_from_rows(rows_from_payloads(self._rows),

@@ -1,8 +1,9 @@
 """Report files: ``report.md``, ``report.html``, ``results.json`` and figures, written safely.
 
-:func:`write_report` builds the whole directory beside the target (``<out>.tmp-<pid>``),
-then swaps it in: the old directory is renamed away and removed only after the new one is
-in place, so a crash leaves either the old report or the new one, never a mix.
+:func:`write_report` builds the report in a staging folder beside the target and moves its
+files into place when it is complete (io/outputs.py): a crash leaves the old report, and a
+folder the command did not make is refused (or, with ``force``, only the report's own
+files in it are replaced).
 
 A report is a title, the rows (:class:`lsmetro_ros.verify.common.Row`), sections of
 markdown-ish text (paragraphs, ``|`` tables, ``- `` lists) and figures (PNG files already
@@ -12,8 +13,6 @@ from __future__ import annotations
 
 import html
 import json
-import os
-import shutil
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -93,21 +92,21 @@ _CSS = ('body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222
 def write_report(out_dir, *, title: str, rows: Sequence, sections: Sequence[tuple[str, str]],
                  figures: Callable[[Path], list[tuple[str, str]]] | None = None,
                  extra: dict[str, Any] | None = None, method: str = 'lsmetro verify',
-                 inputs: dict[str, Any] | None = None) -> Path:
+                 inputs: dict[str, Any] | None = None, command: str = 'lsmetro report',
+                 force: bool = False) -> Path:
     """Write ``report.md``, ``report.html``, ``results.json`` and figures into ``out_dir``.
 
     rows : :class:`~lsmetro_ros.verify.common.Row` objects; sections : (heading, text);
     figures : called with the staging directory, writes PNGs there and returns
     ``[(file name, caption)]``; extra : more JSON beside ``rows`` in results.json.
-    Replaces an existing ``out_dir`` atomically (see the module docstring).
+    ``out_dir`` is written by io/outputs.staged_dir as ``command``: a folder that
+    ``command`` did not make is refused unless ``force``, and then only the report's own
+    files are replaced (see the module docstring).
     """
-    out = Path(out_dir).resolve()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    stage = out.parent / f'.{out.name}.tmp-{os.getpid()}'
-    if stage.exists():
-        shutil.rmtree(stage)
-    stage.mkdir()
-    try:
+    from lsmetro_ros.io.outputs import staged_dir
+
+    out = Path(out_dir)
+    with staged_dir(out, command=command, force=force) as stage:
         figs = figures(stage) if figures is not None else []
         prov = make_provenance(method, inputs)
         results = {'rows': [r.as_json() for r in rows], 'provenance': prov}
@@ -135,13 +134,4 @@ def write_report(out_dir, *, title: str, rows: Sequence, sections: Sequence[tupl
                          f'<figcaption>{html.escape(cap)}</figcaption></figure>')
         h.append('</body></html>')
         (stage / 'report.html').write_text('\n'.join(h))
-    except BaseException:
-        shutil.rmtree(stage, ignore_errors=True)
-        raise
-    old = out.parent / f'.{out.name}.old-{os.getpid()}'
-    if out.exists():
-        out.rename(old)
-    stage.rename(out)
-    if old.exists():
-        shutil.rmtree(old, ignore_errors=True)
     return out

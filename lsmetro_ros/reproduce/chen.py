@@ -36,6 +36,7 @@ import numpy as np
 from lsmetro_ros.core import verify as vf
 from lsmetro_ros.core.se3 import transform_points
 from lsmetro_ros.errors import DegenerateError
+from lsmetro_ros.io import topics as tp
 from lsmetro_ros.verify import common as cm
 
 PAPER = 'Chen'
@@ -51,7 +52,7 @@ def _scans(events) -> tuple[dict, dict]:
              if e.topic == '/sim/truth/scanner_pose'}
     clouds = {}
     for e in events:
-        if e.topic == '/scanner/points':
+        if e.topic == tp.SCANNER_POINTS:
             c = e.payload['cloud']
             clouds[int(e.payload['scan_id'])] = np.stack([c['x'], c['y'], c['z']],
                                                          axis=1).astype(np.float64)
@@ -553,7 +554,7 @@ def ring_rows(ring_runs) -> list[cm.Row]:
 
 def reproduce(out_dir, *, seeds: int = 5, quick: bool = False, config: str = 'chen',
               first_seed: int = 1, noise_scale: float = 1.0, selfpos_scale: float = 1.0,
-              say=None):
+              say=None, force: bool = False):
     """Run the Chen reproduction (lengths and ring gauge) and write the report; returns
     ``(rows, runs, ring_runs)``."""
     from lsmetro_ros.report import figures as fg
@@ -622,6 +623,7 @@ def reproduce(out_dir, *, seeds: int = 5, quick: bool = False, config: str = 'ch
                  sections=[('Procedure', __doc__.split('\n\n', 1)[1]),
                            ('Ring gauge (chen-ring)', ring_doc)],
                  figures=figures, method='lsmetro reproduce chen',
+                 command=cm.REPRODUCE_COMMAND, force=force,
                  extra={'paper': PAPER, 'seeds': seed_list,
                         'runs': cm._plain([{k: v for k, v in r.items() if k != 'fits'}
                                            for r in runs]),

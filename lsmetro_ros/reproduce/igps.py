@@ -39,6 +39,7 @@ import numpy as np
 from lsmetro_ros.core import verify as vf
 from lsmetro_ros.core.se3 import transform_points
 from lsmetro_ros.errors import DegenerateError
+from lsmetro_ros.io import topics as tp
 from lsmetro_ros.verify import common as cm
 
 PAPER = 'iGPS'
@@ -70,7 +71,7 @@ def _tracker_targets(events, kind):
 def _receiver_series(events, ids):
     """``{receiver id: (times (M,), xyz (M, 3), cov (M, 3, 3))}`` of the iGPS epochs."""
     out: dict[int, list] = {i: [] for i in ids}
-    for t, p in _rows_by(events, '/igps/receivers'):
+    for t, p in _rows_by(events, tp.IGPS_RECEIVERS):
         for k, rid in enumerate(np.asarray(p['receiver_id'])):
             if int(rid) in out:
                 C = np.array([[p['cov_xx'][k], p['cov_xy'][k], p['cov_xz'][k]],
@@ -160,10 +161,10 @@ def sphere_errors(cell, events, *, T_tracker_igps, T_ics_scanner, sphere_id: int
     smr_r = cell.scenario.plan['survey'][-1].get('smr_radius', 0.00635)
     c_trk = fit_probed_sphere(np.array([x for x, _ in probes]), sphere_radius=radius,
                               probe_radius=smr_r).centre
-    poses = _rows_by(events, '/igps/sensor_pose')
+    poses = _rows_by(events, tp.IGPS_SENSOR_POSE)
     pt = np.array([t for t, _ in poses])
     errs = []
-    for t, p in _rows_by(events, '/scanner/points'):
+    for t, p in _rows_by(events, tp.SCANNER_POINTS):
         k = int(np.argmin(np.abs(pt - t))) if len(pt) else -1
         if k < 0 or abs(pt[k] - t) > max_gap_ns:
             continue
@@ -224,11 +225,11 @@ def unit_observations_modes(events, *, radius: float, pose_modes=('nearest', 'dw
 
     evs = [(e.t_ns, e.topic, e.payload) for e in events]
     rest = ce._rest_intervals(evs)
-    poses = [(t, p) for t, topic, p in evs if topic == '/igps/sensor_pose']
-    info = {p['scan_id']: p for t, topic, p in evs if topic == '/scanner/info'}
+    poses = [(t, p) for t, topic, p in evs if topic == tp.IGPS_SENSOR_POSE]
+    info = {p['scan_id']: p for t, topic, p in evs if topic == tp.SCANNER_INFO}
     out: dict[str, list] = {m: [] for m in pose_modes}
     for t, topic, p in evs:
-        if topic != '/scanner/points':
+        if topic != tp.SCANNER_POINTS:
             continue
         T_ig = {m: _sensor_pose_at(events, poses, t, m, max_gap_ns, rest) for m in pose_modes}
         if any(T is None for T in T_ig.values()):
@@ -534,7 +535,8 @@ def rows_from_runs(runs) -> list[cm.Row]:
 
 
 def reproduce(out_dir, *, seeds: int = 3, quick: bool = False, config: str = 'igps',
-              first_seed: int = 1, noise_scale: float = 1.0, say=None):
+              first_seed: int = 1, noise_scale: float = 1.0, say=None,
+              force: bool = False):
     from lsmetro_ros.report import figures as fg
     from lsmetro_ros.report.writer import write_report
 
@@ -553,7 +555,7 @@ def reproduce(out_dir, *, seeds: int = 3, quick: bool = False, config: str = 'ig
 
     write_report(out_dir, title='iGPS paper reproduced in simulation', rows=rows,
                  sections=[('Procedure', __doc__.split('\n\n', 1)[1])], figures=figures,
-                 method='lsmetro reproduce igps',
+                 method='lsmetro reproduce igps', command=cm.REPRODUCE_COMMAND, force=force,
                  extra={'paper': PAPER, 'seeds': list(range(first_seed, first_seed + seeds))})
     return rows, runs
 

@@ -343,7 +343,7 @@ independent seed per run, the mean over the seeds in the table (std in results.j
 
 def reproduce(out_dir, *, seeds: int = 3, quick: bool = False, whatif_seeds: int | None = None,
               config: str = 'rlshs', first_seed: int = 1, tracker_noise_scale: float = 1.0,
-              say=None):
+              say=None, force: bool = False):
     """Run the RLSHS reproduction over ``seeds`` seeds and write the report into ``out_dir``.
 
     quick : the reduced form (2 of the 5 SSE placements, a coarser scanner grid) for tests.
@@ -378,6 +378,7 @@ def reproduce(out_dir, *, seeds: int = 3, quick: bool = False, whatif_seeds: int
 
     write_report(out_dir, title='RLSHS reproduced in simulation', rows=rows, sections=sections,
                  figures=figures, method='lsmetro reproduce rlshs',
+                 command=cm.REPRODUCE_COMMAND, force=force,
                  extra={'paper': PAPER, 'seeds': seed_list, 'quick': bool(quick),
                         'tracker_noise_scale': tracker_noise_scale,
                         'whatifs': cm._plain(whatifs)})

@@ -29,6 +29,7 @@ import numpy as np
 from lsmetro_ros.core.se3 import boxminus, boxplus, invert, transform_points
 from lsmetro_ros.core.verify import ChainLink, fuse_joint, propagate_chain
 from lsmetro_ros.errors import InputError
+from lsmetro_ros.io import topics as tp
 
 POSE_MODES = ('nearest', 'dwell')
 
@@ -66,7 +67,7 @@ def _rest_intervals(events) -> list[tuple[int, int]]:
     """(start, end) ns of the intervals where ``/robot/moving`` reported false."""
     out, start, last = [], None, None
     for t, topic, p in events:
-        if topic != '/robot/moving':
+        if topic != tp.ROBOT_MOVING:
             continue
         moving = bool(p['data'] if isinstance(p, dict) else p)
         last = t
@@ -93,7 +94,7 @@ def fuse_poses(Ts, covs) -> tuple[np.ndarray, np.ndarray]:
 
 
 def scan_poses(events, *, pose_mode: str = 'nearest', max_gap_ns: int = 3_000_000_000,
-               pose_topic: str = '/tracker/ics_pose'
+               pose_topic: str = tp.TRACKER_ICS_POSE
                ) -> dict[int, tuple[str, str, np.ndarray, np.ndarray]]:
     """``{scan_id: (pose_key, station, T_station_ics, cov)}`` for every scan with a pose.
 
@@ -114,7 +115,7 @@ def scan_poses(events, *, pose_mode: str = 'nearest', max_gap_ns: int = 3_000_00
 
     poses = [(t, p['frame_id'], np.asarray(p['T']), np.asarray(p['covariance']))
              for t, topic, p in evs if topic == pose_topic]
-    scans = [(p['scan_id'], t) for t, topic, p in evs if topic == '/scanner/info']
+    scans = [(p['scan_id'], t) for t, topic, p in evs if topic == tp.SCANNER_INFO]
     out = {}
     for sid, t in scans:
         k = interval(t) if rest else None
@@ -149,10 +150,10 @@ def fit_scans(events, *, nominal_radius: float, known_radius: bool = True,
     from lsmetro_ros.errors import DegenerateError
 
     evs = [_topic(e) for e in events]
-    info = {p['scan_id']: p for t, topic, p in evs if topic == '/scanner/info'}
+    info = {p['scan_id']: p for t, topic, p in evs if topic == tp.SCANNER_INFO}
     by_stamp = {int(p['stamp_ns']): sid for sid, p in info.items() if 'stamp_ns' in p}
     out: list[CentreObs] = []
-    clouds = [(t, p) for t, topic, p in evs if topic == '/scanner/points']
+    clouds = [(t, p) for t, topic, p in evs if topic == tp.SCANNER_POINTS]
     for n, (t, p) in enumerate(clouds):
         sid = int(p['scan_id']) if 'scan_id' in p else int(by_stamp.get(int(t), n))
         try:

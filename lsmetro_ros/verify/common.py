@@ -17,9 +17,14 @@ import numpy as np
 
 from lsmetro_ros.core.plain import to_plain as _plain
 from lsmetro_ros.errors import FileFormatError, InputError
+from lsmetro_ros.io import topics as tp
 from lsmetro_ros.paths import config_dir
 
 CONFIG_DIR = config_dir() / 'verify'
+
+#: the commands whose report folders these are (io/outputs.py: each reuses only its own)
+REPRODUCE_COMMAND = 'lsmetro reproduce'
+DEMO_COMMAND = 'lsmetro demo'
 
 
 @dataclass
@@ -130,7 +135,7 @@ def reduced_scenario(scenario, *, stations: int | None = None, viewpoints: int |
 def tracker_rows(events):
     from lsmetro_ros.core import fieldbuild as fb
     return fb.rows_from_payloads([_payload(e) for e in events
-                                  if _topic(e) == '/tracker/measurements'])
+                                  if _topic(e) == tp.TRACKER_MEASUREMENTS])
 
 
 def _topic(e):

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from lsmetro_ros.io import topics as tp
 from lsmetro_ros.verify import common as cm
 
 SSE_PROCEDURE = (
@@ -72,7 +73,7 @@ def sse_test(*, bag, field_file=None, calib_file=None, config: str = 'igps-cell'
     # the resting robot's sensor poses: those within pose_window_s of the scan, not the
     # /robot/moving intervals (a Bool without a stamp: the bag holds its receive time, which
     # lags by up to seconds of sim time and varies from run to run)
-    events = [e for e in events if ce_topic(e) != '/robot/moving']
+    events = [e for e in events if ce_topic(e) != tp.ROBOT_MOVING]
     window_ns = int(float(cfg['sse'].get('pose_window_s', 2.0)) * 1e9)
     fld, cal, src = ac._extrinsics(cell, field_file, calib_file)
     if 'igps' not in fld.stations:
@@ -86,10 +87,10 @@ def sse_test(*, bag, field_file=None, calib_file=None, config: str = 'igps-cell'
                             mpe_limit_m=sc['mpe_limit_m'],
                             pose_mode='dwell', nominal_radius=sc['nominal_radius'],
                             scanner_sigma=sc['scanner_sigma'], truth=truth,
-                            gate_m=sc['gate_m'], pose_topic='/igps/sensor_pose',
+                            gate_m=sc['gate_m'], pose_topic=tp.IGPS_SENSOR_POSE,
                             max_gap_ns=window_ns, progress=progress)
     res = ac.sse_result(o, sc['mpe_limit_m'], extrinsics=src, pose_mode='dwell',
-                        pose_topic='/igps/sensor_pose')
+                        pose_topic=tp.IGPS_SENSOR_POSE)
     res['procedure'] = SSE_PROCEDURE
     if o.sphere_errors is not None and len(o.sphere_errors):
         res['results']['sphere_error_rms_mm'] = float(
@@ -111,7 +112,7 @@ def _load(x):
 def verify_and_report(out_dir, *, field_file, calib_file, field_report=None,
                       calib_report=None, inspection_bag=None, truth=None, sse_bag=None,
                       live: dict | None = None, config: str = 'igps-cell',
-                      progress=None) -> dict[str, Any]:
+                      progress=None, force: bool = False) -> dict[str, Any]:
     """Verify the iGPS cell's job and write the report into ``out_dir`` (replaced
     atomically).  Returns ``{'out_dir', 'sse', 'alignment', 'calibration', 'features',
     'rows'}`` (mm where named)."""
@@ -249,6 +250,7 @@ def verify_and_report(out_dir, *, field_file, calib_file, field_report=None,
     say(f'verify: writing the report to {out_dir}')
     write_report(out_dir, title='lsmetro iGPS cell: verification report', rows=rows,
                  sections=sections, figures=figures, method='lsmetro demo --scenario igps',
+                 command=cm.DEMO_COMMAND, force=force,
                  inputs={'field': field_file, 'calibration': calib_file},
                  extra={'summary': cm._plain(summary),
                         'features': cm._plain([dict(f) for f in feats])})

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from lsmetro_ros.io import topics as tp
 from lsmetro_ros.verify import common as cm
 
 _COV = ('cov_xx', 'cov_xy', 'cov_xz', 'cov_yy', 'cov_yz', 'cov_zz')
@@ -46,12 +47,12 @@ def clouds_from_bag(bag_dir) -> tuple[list[dict], dict[str, list]]:
     from lsmetro_ros.io.bag import read_payloads
 
     clouds, poses, feats = {}, {}, {}
-    for t, topic, p in read_payloads(bag_dir, ['/global/points', '/global/scanner_pose',
-                                               '/features/spheres', '/features/holes']):
-        if topic == '/global/points':
+    for t, topic, p in read_payloads(bag_dir, [tp.GLOBAL_POINTS, tp.GLOBAL_SCANNER_POSE,
+                                               tp.FEATURES_SPHERES, tp.FEATURES_HOLES]):
+        if topic == tp.GLOBAL_POINTS:
             pts = p['points']
             clouds[t] = np.stack([pts['x'], pts['y'], pts['z']], axis=1).astype(np.float64)
-        elif topic == '/global/scanner_pose':
+        elif topic == tp.GLOBAL_SCANNER_POSE:
             poses[t] = (np.asarray(p['T']), np.asarray(p['covariance']))
         else:
             feats[topic.rsplit('/', 1)[1]] = p['points']
@@ -69,7 +70,7 @@ def clouds_from_bag(bag_dir) -> tuple[list[dict], dict[str, list]]:
     return out, fl
 
 
-def cloud_stations(pose_bag, stamps, *, topics=('/tracker/ics_pose', '/igps/sensor_pose')
+def cloud_stations(pose_bag, stamps, *, topics=(tp.TRACKER_ICS_POSE, tp.IGPS_SENSOR_POSE)
                    ) -> dict[int, str]:
     """The station (pose frame, ``tracker_<k>`` or ``igps``) of each cloud stamp: the frame of
     the last pose at or before the stamp in the raw bag the globalizer read (a stamp before
@@ -314,7 +315,7 @@ def verify_and_report(out_dir, *, field_file, calib_file, inspection_bag=None,
                       field_report=None, survey_bag=None, sse_bag=None, sse_seed: int = 1,
                       run_sse: bool = True, config: str = 'rlshs',
                       sse_grid_spacing_m: float | None = None, pose_bag=None,
-                      progress=None) -> dict[str, Any]:
+                      progress=None, force: bool = False) -> dict[str, Any]:
     """Verify a simulated inspection and write the report (see the module docstring).
 
     field_file / calib_file : the files the job made (io/extrinsics.py formats).
@@ -447,6 +448,7 @@ def verify_and_report(out_dir, *, field_file, calib_file, inspection_bag=None,
     say(f'verify: writing the report to {out_dir}')
     write_report(out_dir, title='lsmetro inspection: verification report', rows=rows,
                  sections=sections, figures=figures, method='lsmetro demo verify',
+                 command=cm.DEMO_COMMAND, force=force,
                  inputs={'field': field_file, 'calibration': calib_file},
                  extra={'summary': cm._plain(summary),
                         'features': cm._plain([{k: v for k, v in f.items()} for f in feats])})

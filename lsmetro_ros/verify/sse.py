@@ -20,6 +20,7 @@ import numpy as np
 
 from lsmetro_ros.core import verify as vf
 from lsmetro_ros.errors import InputError
+from lsmetro_ros.io import topics as tp
 from lsmetro_ros.verify import centres as ce
 
 DEFAULT_PAIRS = (('D1', 1, 2), ('D2', 3, 4))
@@ -75,7 +76,7 @@ def sse_from_events(events, certificates: dict, *, T_world_station: dict,
                     pose_mode: str = 'dwell', nominal_radius: float = 0.0127,
                     scanner_sigma: float | None = None, fits=None, truth: dict | None = None,
                     calibration_sigma_m: float = 0.0, gate_m: float = 0.005,
-                    plate_aid: dict | None = None, pose_topic: str = '/tracker/ics_pose',
+                    plate_aid: dict | None = None, pose_topic: str = tp.TRACKER_ICS_POSE,
                     max_gap_ns: int = 3_000_000_000, progress=None) -> SseOutcome:
     """The SSE test on one run's events.
 
@@ -100,7 +101,7 @@ def sse_from_events(events, certificates: dict, *, T_world_station: dict,
                                     T_ics_scanner=T_ics_scanner,
                                     cov_ics_scanner=cov_ics_scanner)
     if not kept:
-        n_scans = sum(1 for e in events if ce._topic(e)[1] == '/scanner/points')
+        n_scans = sum(1 for e in events if ce._topic(e)[1] == tp.SCANNER_POINTS)
         raise InputError('events', 'scans with fitted spheres and an ICS pose of a resting '
                          'scanner', f'{n_scans} scans, {len(fits)} sphere fits, '
                          f'{len(poses)} scans with a pose')
