@@ -102,7 +102,7 @@ class BagWriter:
     def __init__(self, bag_dir, *, compression: str = 'none',
                  custom_data: dict[str, str] | None = None,
                  flush_period_s: float = DEFAULT_FLUSH_PERIOD_S,
-                 chunk_size: int = DEFAULT_CHUNK_SIZE):
+                 chunk_size: int = DEFAULT_CHUNK_SIZE, storage_name: str | None = None):
         self.path = Path(bag_dir)
         if compression not in ('none', 'zstd'):
             raise InputError('compression', "'none' or 'zstd'", repr(compression))
@@ -114,7 +114,7 @@ class BagWriter:
         self.flush_period_s = float(flush_period_s)
         self.chunk_size = int(chunk_size)
         self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
-        self.mcap_path = self.path / f'{self.path.name}.mcap'
+        self.mcap_path = self.path / (storage_name or f'{self.path.name}.mcap')
         self._topics: dict[str, tuple[int, str, list]] = {}   # topic -> channel, type, qos
         self._schemas: dict[str, int] = {}
         self.counts: dict[str, int] = {}
@@ -524,12 +524,15 @@ def _scan_records(f, path: Path, size: int, *, note: str | None, skip_bad: bool
         body = f.read(ln)
         if op == 15:                              # data end: the data section is whole
             stored = _parse(DataEnd, body).data_section_crc
-            if stored:
-                if stored != crc:
-                    raise FileFormatError(path, f'data-section CRC mismatch (stored {stored:08x}'
-                                          f', computed {crc:08x}): the damage is outside the '
-                                          'chunks\' payloads (a chunk header, a message index '
-                                          'or a metadata record)')
+            if stored and stored != crc:
+                problem = (f'data-section CRC mismatch (stored {stored:08x}, computed '
+                           f'{crc:08x}): the damage is outside the chunks\' payloads, whose '
+                           'CRCs all match (a chunk header, a message index or a metadata '
+                           'record)')
+                if not skip_bad:
+                    raise FileFormatError(path, problem)
+                c.bad_chunks.append(problem)
+            elif stored:
                 c.data_crc = 'ok'
             pos += 9 + ln
             data_end = True
@@ -676,8 +679,7 @@ class Bag:
                 parts.append(c.damage if len(self.contents) == 1 else f'{c.path.name}: '
                              f'{c.damage}')
         if self.bad_chunks:
-            parts.append(f'{len(self.bad_chunks)} damaged chunk(s) left out: '
-                         + '; '.join(self.bad_chunks))
+            parts.append('damaged, left out: ' + '; '.join(self.bad_chunks))
         if not parts:
             return None
         end = self.end_ns
@@ -875,6 +877,57 @@ def read_payloads(bag_dir, topics: Iterable[str] | None = None
         yield (t_ns if stamp is None else stamp), topic, payload
 
 
+
+
+def recover_bag(src, out, *, on_warning: Callable[[str], None] | None = None
+                ) -> dict[str, Any]:
+    """``lsmetro bag recover``: a complete bag at ``out`` from a damaged (or any) one.
+
+    Every whole message before the damage is copied in log-time order into a new bag (MCAP
+    with summary, chunk index, CRCs; metadata.yaml with the right counts; the recorded QoS
+    and custom data kept, ``lsmetro.recovered_from`` and ``lsmetro.recovery`` added); chunks
+    whose CRC fails are left out and named.  The other files of the bag directory
+    (truth.yaml, ...) are copied beside it.  Written under a temporary name beside ``out``
+    and renamed into place; ``out`` must not exist and must not lie inside ``src``.
+    """
+    import shutil
+
+    src, out = Path(src), Path(out)
+    s_res, o_res = src.resolve(), out.resolve()
+    if o_res == s_res or s_res in o_res.parents:
+        raise FileFormatError(out, f'--out lies inside the input bag {src}: choose a path '
+                              'outside it')
+    if out.exists() or out.is_symlink():
+        raise FileFormatError(out, 'exists already, not overwriting')
+    lines: list[str] = []
+    bag = Bag(src, verify=True, skip_bad_chunks=True, on_warning=lines.append)
+    tmp = out.parent / f'.{out.name}.recover-{os.getpid()}'
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    custom = dict((bag.meta or {}).get('custom_data') or {})
+    custom['lsmetro.recovered_from'] = str(src)
+    custom['lsmetro.recovery'] = bag.recovery or 'the input was not damaged'
+    try:
+        with BagWriter(tmp, compression='zstd', custom_data=custom,
+                       storage_name=f'{out.name}.mcap') as w:
+            for topic, t in bag.topics.items():
+                w.add_topic(topic, t['type'], offered_qos=bag.offered_qos(topic))
+            for topic, _ty, t_ns, data in bag.messages():
+                w.write_raw(topic, t_ns, data)
+        for f in sorted(src.iterdir()) if src.is_dir() else []:
+            if f.name != 'metadata.yaml' and f.suffix != '.mcap' and f.is_file():
+                shutil.copy2(f, tmp / f.name)
+        os.rename(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    for line in lines:
+        if on_warning is not None:
+            on_warning(line)
+    check = Bag(out, verify=True)
+    return {'input': str(src), 'output': str(out), 'messages': check.message_count,
+            'recovery': bag.recovery, 'bad_chunks': list(bag.bad_chunks),
+            'topics': check.topics}
 
 
 def read_raw_mcap(bag_dir, topics: Iterable[str] | None = None

@@ -123,6 +123,13 @@ class Diagnostics:
         """Add ``n`` to counter ``key``."""
         self.counters[key] = self.counters.get(key, 0) + int(n)
 
+    def published(self, topic: str, n: int = 1) -> None:
+        """Count ``n`` messages published on ``topic`` (counters ``published`` and
+        ``published <topic>``): the convention by which a recorder checks, per topic, that
+        it received everything a publisher sent (nodes/recorder.py)."""
+        self.count('published', n)
+        self.count(f'published {topic}', n)
+
     def set(self, level: int, message: str) -> None:
         """Set the level (OK, WARN, ERROR, STALE) and message of the next status."""
         self.level, self.message = int(level), str(message)
@@ -260,7 +267,7 @@ class SimInstrumentNode(Node):
             out = self._M.payload_to_msg(self.msgtypes[topic], self.transform(topic, payload),
                                          stamp_ns=t_ns)
             self.pubs[topic].publish(out)
-            self.diag.count('published')
+            self.diag.published(topic)
             self.next_event += 1
         if self._diag_period_ns > 0 and now_ns >= self._next_diag_ns:
             self._next_diag_ns = (now_ns // self._diag_period_ns + 1) * self._diag_period_ns

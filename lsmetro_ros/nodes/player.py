@@ -4,6 +4,11 @@ Every message is published as the serialised bytes the bag holds, on its own top
 type, when ``(bag time - start) / rate`` of wall time has passed; ``/clock`` carries the bag
 time (sim time), so that nodes with ``use_sim_time`` run from the bag exactly as from the
 instruments.  A recorded ``/clock`` is not replayed (the player publishes its own).
+Each topic is offered with the durability and reliability its publishers offered when it
+was recorded (metadata.yaml's ``offered_qos_profiles``: a transient-local topic stays
+transient-local, so late subscribers still get the backlog).  A damaged bag (cut, not
+closed) is played up to the damage, with one warning saying what was recovered; a chunk
+whose CRC fails stops the player with an error naming it.
 
 Parameters:
 
@@ -48,7 +53,7 @@ class PlayerNode(Node):
     def __init__(self, **kwargs):
         super().__init__('player', **kwargs)
         from lsmetro_ros.errors import FileFormatError
-        from lsmetro_ros.io.bag import bag_info
+        from lsmetro_ros.io.bag import Bag
 
         p = self.p = C.declare_params(self, {
             'bag': '', 'rate': 1.0, 'start_offset': 0.0, 'loop': False,
@@ -61,8 +66,9 @@ class PlayerNode(Node):
             raise FileFormatError('<bag>', 'parameter bag is not set')
         if float(p['rate']) <= 0:
             raise FileFormatError(p['bag'], f'rate must be > 0, got {p["rate"]}')
-        info = bag_info(p['bag'])      # raises FileFormatError naming the bag
-        self.info = info
+        # raises FileFormatError naming the bag; a damaged one warns once, here
+        self.bag = Bag(p['bag'], on_warning=lambda line: self.get_logger().warning(line))
+        self.info = {'topics': self.bag.topics, 'message_count': self.bag.message_count}
         self.wanted = set(p['topics'] or [])
         self.pubs = {}
         self.published = 0
@@ -86,8 +92,20 @@ class PlayerNode(Node):
             if msgtype == POINTCLOUD2:
                 depth = min(depth, 10)
             pub = self.pubs[topic] = self.create_publisher(message_class(msgtype), topic,
-                                                           C.qos_subscriber(depth))
+                                                           self.topic_qos(topic, depth))
         return pub
+
+    def topic_qos(self, topic: str, depth: int):
+        """Reliable keep-last ``depth``, with the recorded publishers' durability
+        (transient-local when they all were) and reliability (best effort when one was)."""
+        from rclpy.qos import ReliabilityPolicy
+
+        offered = self.bag.offered_qos(topic)
+        qos = C.qos_subscriber(depth, transient_local=bool(offered) and all(
+            q.get('durability') == 'transient_local' for q in offered))
+        if any(q.get('reliability') == 'best_effort' for q in offered):
+            qos.reliability = ReliabilityPolicy.BEST_EFFORT
+        return qos
 
     def _publish_clock(self, t_ns: int) -> None:
         if self._clock_publisher is not None:
@@ -99,7 +117,8 @@ class PlayerNode(Node):
         from lsmetro_ros.io.bag import read_raw
 
         topics = None if not self.wanted else sorted(self.wanted)
-        for topic, msgtype, t_ns, data in read_raw(self.p['bag'], topics):
+        for topic, msgtype, t_ns, data in read_raw(self.p['bag'], topics,
+                                                   on_warning=lambda line: None):
             if topic == '/clock' and self._clock_publisher is not None:
                 continue
             yield topic, msgtype, t_ns, data

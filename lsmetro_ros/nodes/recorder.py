@@ -1,10 +1,14 @@
 """``recorder``: records topics to a rosbag2 directory with MCAP storage (real CDR bytes).
 
 Subscribes raw (the serialised CDR of each message is written as received) to every topic
-it discovers, or to the listed ones.  On Ctrl-C or SIGTERM it first takes what DDS still
-holds for it, then closes the bag (MCAP summary, metadata.yaml), so nothing received is
-lost.  The subscription's durability follows the
-publishers' (transient-local publishers give a late recorder their backlog).
+it discovers, or to the listed ones.  The bag survives a crash: chunks are closed and written
+as they fill or age and fsynced at the same cadence, so that a SIGKILL, an OOM kill or a power
+cut loses at most the last ``flush_period_s`` of messages (io/bag.py, docs/bags.md).  On
+Ctrl-C or SIGTERM it first takes what DDS still holds for it (until every topic has what its
+publishers announced, or nothing comes), then closes the bag (MCAP summary, metadata.yaml).
+The subscription's durability and reliability follow the publishers' (transient-local
+publishers give a late recorder their backlog); the publishers' offered QoS goes into
+metadata.yaml (rosbag2's ``offered_qos_profiles``), so that a replay offers the same.
 
 Parameters (config/params/recorder.yaml):
 
@@ -19,8 +23,19 @@ Parameters (config/params/recorder.yaml):
   the event plan, gives them to the recorder (:meth:`RecorderNode.plan_stamps`), so its
   bags hold the publication time for headerless topics too.
 * ``compression`` (str, ``'zstd'``): MCAP chunk compression, ``'zstd'`` or ``'none'``.
-* ``depth`` (int, 1000): subscription queue depth.
+* ``depth`` (int, 10000): subscription queue depth, ten times the publishers' (a late
+  transient-local publisher hands over its whole backlog at once, on top of live traffic).
 * ``discovery_period`` (float, 0.5 s wall): how often new topics are looked for.
+* ``flush_period_s`` (float, 1.0 s wall): at most this much of the recording is lost when
+  the recorder dies without closing the bag.
+* ``drain_timeout_s`` (float, 10.0 s wall): how long the drain after a signal waits for
+  messages that the publishers announced and the recorder has not received.
+
+Accounting: publishers that announce ``published <topic>`` counters on ``/diagnostics``
+(:meth:`lsmetro_ros.nodes._common.Diagnostics.published`) are checked at close: per topic,
+what the recorder received against what they announced; a shortfall, and any loss the
+middleware reported, is one ``warning: recorder: ...`` line per topic and goes into
+metadata.yaml (``custom_data`` ``lsmetro.recorder_accounting``, JSON).
 
 ``/diagnostics``: the count per topic and, when the middleware reports lost messages
 (a subscriber that fell more than ``depth`` behind), ``lost <topic>`` counters and level WARN.
@@ -35,7 +50,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
 from lsmetro_ros.errors import InputError
 from lsmetro_ros.io.messages import message_class
@@ -55,7 +70,8 @@ class RecorderNode(Node):
         p = C.declare_params(self, {
             'output': 'bag', 'topics': Parameter.Type.STRING_ARRAY,
             'exclude': ['/rosout', '/parameter_events'], 'timestamp': 'header',
-            'depth': 1000, 'discovery_period': 0.5, 'compression': 'zstd',
+            'depth': 10 * C.MEASUREMENT_DEPTH, 'discovery_period': 0.5, 'compression': 'zstd',
+            'flush_period_s': 1.0, 'drain_timeout_s': 10.0,
         })
         if p['timestamp'] not in ('header', 'receive'):
             raise InputError('recorder parameter timestamp', "'header' or 'receive'",
@@ -65,8 +81,12 @@ class RecorderNode(Node):
         self.use_header = p['timestamp'] == 'header'
         self.depth = int(p['depth'])
         self._ts = typestore()
-        self.writer = BagWriter(p['output'], compression=p['compression']).open()
+        self.drain_timeout_s = float(p['drain_timeout_s'])
+        self.writer = BagWriter(p['output'], compression=p['compression'],
+                                flush_period_s=float(p['flush_period_s'])).open()
         self.output = self.writer.path
+        #: (publisher's diagnostics status name, topic) -> the highest count it announced
+        self.announced: dict[tuple[str, str], int] = {}
         self._subs: dict[str, object] = {}
         self._stamped: dict[str, bool] = {}
         #: per headerless topic, the stamps its messages were published for, in order
@@ -77,6 +97,12 @@ class RecorderNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(float(p['discovery_period']), self.discover, clock=steady)
         self.create_timer(1.0, self._publish_diag, clock=steady)
+        self.create_timer(self.writer.timer_period_s, lambda: self.writer.flush_due(),
+                          clock=steady)
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                 C.qos_subscriber(1000))
         self.discover()
         self.get_logger().info(f'recording to {self.output}')
 
@@ -103,11 +129,14 @@ class RecorderNode(Node):
                 continue
             transient = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
                             for i in pubs)
-            self.writer.add_topic(topic, msgtype)
+            qos = C.qos_subscriber(self.depth, transient_local=transient)
+            if any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in pubs):
+                qos.reliability = ReliabilityPolicy.BEST_EFFORT   # else never matched
+            self.writer.add_topic(topic, msgtype,
+                                  offered_qos=[qos_profile_dict(i.qos_profile) for i in pubs])
             self._stamped[topic] = self.use_header and _starts_with_stamp(self._ts, msgtype)
             self._subs[topic] = self.create_subscription(
-                message_class(msgtype), topic, self._callback(topic),
-                C.qos_subscriber(self.depth, transient_local=transient), raw=True,
+                message_class(msgtype), topic, self._callback(topic), qos, raw=True,
                 event_callbacks=SubscriptionEventCallbacks(message_lost=self._lost(topic)))
             self.get_logger().info(f'recording {topic} [{msgtype}]')
 
@@ -149,34 +178,115 @@ class RecorderNode(Node):
         """Messages the middleware reported lost, per topic (message_lost events)."""
         return {k[5:]: v for k, v in self.diag.counters.items() if k.startswith('lost ')}
 
+    def _on_diagnostics(self, msg) -> None:
+        for st in msg.status:
+            if st.name.startswith(f'{self.get_name()}:'):
+                continue
+            for kv in st.values:
+                if kv.key.startswith('published /'):
+                    try:
+                        n = int(kv.value)
+                    except ValueError:
+                        continue
+                    key = (st.name, kv.key[len('published '):])
+                    self.announced[key] = max(n, self.announced.get(key, 0))
+
+    def announced_counts(self) -> dict[str, int]:
+        """Per topic, what its publishers announced on ``/diagnostics`` (summed over them)."""
+        out: dict[str, int] = {}
+        for (_name, topic), n in self.announced.items():
+            out[topic] = out.get(topic, 0) + n
+        return out
+
+    def shortfall(self) -> dict[str, int]:
+        """Per recorded topic, announced minus received, where that is > 0."""
+        got = self.writer.counts
+        return {t: n - got.get(t, 0) for t, n in self.announced_counts().items()
+                if t in got and n > got.get(t, 0)}
+
+    def accounting(self) -> dict[str, dict[str, int | None]]:
+        """Per recorded topic: ``received``, ``announced`` (None: no publisher announces
+        it) and ``lost_reported`` (by the middleware's message-lost events)."""
+        ann, lost = self.announced_counts(), self.lost
+        return {t: {'received': n, 'announced': ann.get(t), 'lost_reported': lost.get(t, 0)}
+                for t, n in sorted(self.writer.counts.items())}
+
+    def report_gaps(self) -> list[str]:
+        """The warning lines of the topics with a gap (also logged); [] when none."""
+        lines = []
+        for t, a in self.accounting().items():
+            miss = (a['announced'] or 0) - a['received']
+            if miss > 0 or a['lost_reported']:
+                parts = []
+                if miss > 0:
+                    parts.append(f'received {a["received"]} of the {a["announced"]} messages '
+                                 f'its publishers announced on /diagnostics ({miss} missing)')
+                if a['lost_reported']:
+                    parts.append(f'{a["lost_reported"]} reported lost by the middleware')
+                lines.append(f'recorder: {t}: ' + '; '.join(parts))
+        return lines
+
     def _publish_diag(self) -> None:
         self.diag.values.update({f'count {t}': n for t, n in self.writer.counts.items()})
         if not self.lost:
             self.diag.set(C.Diagnostics.OK, f'{sum(self.writer.counts.values())} messages')
         self.diag.publish()
 
-    def drain(self, *, quiet_s: float = 0.3, max_s: float = 3.0) -> int:
-        """Take what is still queued (until nothing arrives for ``quiet_s``); returns how
-        many messages that was."""
+    def drain(self, *, quiet_s: float = 0.3, short_quiet_s: float = 2.0,
+              max_s: float | None = None) -> int:
+        """Take what is still queued: until nothing arrives for ``quiet_s`` and every topic
+        has what its publishers announced, or nothing arrives for ``short_quiet_s`` although
+        some topic is short, or ``max_s`` (``drain_timeout_s``) passed; returns how many
+        messages that was."""
         import time
 
+        max_s = self.drain_timeout_s if max_s is None else max_s
         before = sum(self.writer.counts.values())
         t0 = last = time.monotonic()
         n = before
-        while time.monotonic() - last < quiet_s and time.monotonic() - t0 < max_s:
+        while time.monotonic() - t0 < max_s:
+            quiet = time.monotonic() - last
+            if quiet >= short_quiet_s or (quiet >= quiet_s and not self.shortfall()):
+                break
             rclpy.spin_once(self, timeout_sec=0.05)
             m = sum(self.writer.counts.values())
             if m != n:
                 n, last = m, time.monotonic()
         return n - before
 
-    def close(self) -> None:
-        """Close the bag (summary + metadata.yaml); idempotent."""
+    def close(self) -> list[str]:
+        """Close the bag (summary + metadata.yaml, with the accounting); idempotent.  Returns
+        the gap warnings (each also logged) the first time."""
+        import json
+
+        if not self.writer._open:
+            return []
+        gaps = self.report_gaps()
+        for line in gaps:
+            self.get_logger().warning(line)
+        self.writer.custom_data['lsmetro.recorder_accounting'] = json.dumps(
+            self.accounting(), sort_keys=True)
         self.writer.close()
+        return gaps
 
     def destroy_node(self):
         self.close()
         return super().destroy_node()
+
+
+def qos_profile_dict(profile) -> dict:
+    """An rclpy QoSProfile in rosbag2's ``offered_qos_profiles`` form."""
+    from lsmetro_ros.io.bag import qos_profile_dict as qd
+
+    def ns(d):
+        return int(getattr(d, 'nanoseconds', 0) or 0)
+
+    return qd(history=profile.history.name.lower(), depth=int(profile.depth),
+              reliability=profile.reliability.name.lower(),
+              durability=profile.durability.name.lower(), deadline_ns=ns(profile.deadline),
+              lifespan_ns=ns(profile.lifespan), liveliness=profile.liveliness.name.lower(),
+              liveliness_lease_duration_ns=ns(profile.liveliness_lease_duration),
+              avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
 
 
 def _starts_with_stamp(ts, msgtype: str) -> bool:
@@ -188,15 +298,20 @@ def _starts_with_stamp(ts, msgtype: str) -> bool:
     return int(node_kind) == 2 and ref in ('std_msgs/msg/Header', 'builtin_interfaces/msg/Time')
 
 
-def main(args=None) -> None:
+def main(args=None) -> int:
     """Spin until SIGINT/SIGTERM, then drain what DDS still holds for us and close the bag.
 
     rclpy's own signal handlers are off here: on a signal the context would be shut down at
-    once and the messages still queued for the recorder would be lost.
+    once and the messages still queued for the recorder would be lost.  A recorder that
+    cannot start (the output exists, a bad parameter) prints one ``error: recorder: ...``
+    line and returns 1; the gaps found at close are ``warning: recorder: ...`` lines.
     """
     import signal
+    import sys
 
     from rclpy.signals import SignalHandlerOptions
+
+    from lsmetro_ros.errors import LsmetroError
 
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = []
@@ -207,7 +322,11 @@ def main(args=None) -> None:
     old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     try:
-        node = RecorderNode()
+        try:
+            node = RecorderNode()
+        except LsmetroError as e:
+            print(f'error: recorder: {e}', file=sys.stderr, flush=True)
+            return 1
         while not stop and node.context.ok():
             rclpy.spin_once(node, timeout_sec=0.1)
         drained = node.drain()
@@ -217,12 +336,14 @@ def main(args=None) -> None:
         for sig, h in old.items():
             signal.signal(sig, h)
         if node is not None:
-            node.close()
+            for line in node.close():
+                print(f'warning: {line}', file=sys.stderr, flush=True)
             n = sum(node.counts.values())
             print(f'recorder: wrote {n} messages to {node.output}', flush=True)
             node.destroy_node()
         rclpy.try_shutdown()
+    return 0
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())
