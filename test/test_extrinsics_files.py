@@ -33,10 +33,12 @@ def test_bad_files_are_named(tmp_path):
         ex.read_calibration(tmp_path / 'missing.yaml')
     p = tmp_path / 'bad.yaml'
     p.write_text('format: lsmetro-calibration\nversion: 1\nT_ics_scanner: [[1, 0], [0, 1]]\n')
-    with pytest.raises(FileFormatError, match="bad.yaml: key 'T_ics_scanner': expected shape"):
+    with pytest.raises(FileFormatError, match="bad.yaml: key 'T_ics_scanner': expected a 4x4 "
+                       "rigid transform, got shape"):
         ex.read_calibration(p)
     p.write_text('format: lsmetro-field\nversion: 7\n')
-    with pytest.raises(FileFormatError, match='unsupported version 7'):
+    with pytest.raises(FileFormatError, match=r"key 'version': expected 1 \(the version this "
+                       r"software reads\), got 7"):
         ex.read_field(p)
     p.write_text('{: not yaml')
     with pytest.raises(FileFormatError, match='not valid YAML'):

@@ -73,7 +73,7 @@ CASES = [
     (lambda d: d['stations'].update(tracker_1={'matrix': np.eye(4)[:3].tolist()}),
      r"key 'stations.tracker_1.matrix': expected a 4x4 rigid transform"),
     (lambda d: d['stations'].update(tracker_1={'xyz': [0, 0, 0], 'rpy': [0, 0, 0]}),
-     r"key 'stations.tracker_1': expected only the keys xyz and rpy_deg"),
+     r"key 'stations.tracker_1.rpy': unknown key \(allowed here: rpy_deg, xyz\)"),
     (lambda d: _mnct_elements(d)[1].update(id=1),
      r"elements\[1\].id': expected a unique target id \(id 6001 is already used by mnct\)"),
     (lambda d: _mnct_elements(d)[0].update(type='cone'),
@@ -147,8 +147,8 @@ def test_bad_options_refused_naming_the_file(tmp_path):
     data['options'] = {'tracker_gross_errors': {'fraction': 0.1}}
     p = tmp_path / 'bad.yaml'
     p.write_text(yaml.safe_dump(data))
-    with pytest.raises(FileFormatError, match=r"bad.yaml: key 'options.tracker_gross_errors': "
-                       r"expected \{fraction, min_m, max_m\}"):
+    with pytest.raises(FileFormatError, match=r"bad.yaml: key 'options.tracker_gross_errors"
+                       r".min_m': expected a value \(missing\)"):
         Cell(load_scenario(p), seed=0)
     data['options'] = {'tracker_gross_errors': {'fraction': 0.1, 'min_m': 1e-3, 'max_m': 2e-3}}
     p.write_text(yaml.safe_dump(data))

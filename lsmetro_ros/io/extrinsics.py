@@ -22,6 +22,8 @@ Field file (``format: lsmetro-field``, ``version: 1``)::
 """
 from __future__ import annotations
 
+import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,9 +31,9 @@ from typing import Any
 import numpy as np
 
 from lsmetro_ros.core.plain import to_plain as _plain
-from lsmetro_ros.core.se3 import check_transform
-from lsmetro_ros.errors import FileFormatError, InputError
+from lsmetro_ros.errors import FileFormatError
 from lsmetro_ros.io.fileio import load_yaml, write_yaml_atomic
+from lsmetro_ros.io.schema import AnyOf, Bool, Free, Int, Map, Null, Num, Reader, Seq, Str
 
 CALIB_FORMAT = 'lsmetro-calibration'
 FIELD_FORMAT = 'lsmetro-field'
@@ -48,6 +50,11 @@ class Calibration:
     residuals: dict[str, Any] = field(default_factory=dict)
     provenance: dict[str, Any] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def poorly_determined(self) -> str | None:
+        """The reason, when the file was written with ``--accept-poorly-determined``."""
+        return self.extra.get('poorly_determined')
 
 
 @dataclass
@@ -73,53 +80,64 @@ class Field:
     world_frame: str = 'world'
     extra: dict[str, Any] = field(default_factory=dict)
 
+    @property
+    def poorly_determined(self) -> str | None:
+        """The reason, when the file was written with ``--accept-poorly-determined``."""
+        return self.extra.get('poorly_determined')
+
     def T_world(self, frame: str) -> np.ndarray:
         """``T_world_<frame>``; a frame the field does not hold raises ``KeyError``."""
         return self.stations[frame].T_world_station
 
 
-def _matrix(path, data, key, shape) -> np.ndarray:
-    if key not in data:
-        raise FileFormatError(path, f'missing (expected a {shape[0]}x{shape[1]} matrix)', key)
-    try:
-        arr = np.asarray(data[key], dtype=np.float64)
-    except (TypeError, ValueError):
-        raise FileFormatError(path, 'not a numeric matrix', key) from None
-    if arr.shape != shape:
-        raise FileFormatError(path, f'expected shape {shape}, got {arr.shape}', key)
-    if not np.all(np.isfinite(arr)):
-        raise FileFormatError(path, 'contains NaN or infinity', key)
-    return arr
+class PoorlyDeterminedWarning(UserWarning):
+    """A calibration or field file written with ``--accept-poorly-determined``."""
 
 
-def _covariance(path, data, key, n) -> np.ndarray:
-    cov = _matrix(path, data, key, (n, n))
-    if np.abs(cov - cov.T).max() > 1e-12 * max(1.0, np.abs(cov).max()):
-        raise FileFormatError(path, 'covariance is not symmetric', key)
-    if np.linalg.eigvalsh(cov).min() < -1e-12 * max(1.0, np.abs(cov).max()):
-        raise FileFormatError(path, 'covariance is not positive semi-definite', key)
-    return cov
+#: keys of a calibration file beside ``T_<parent>_<child>``; ``Free`` values are information
+#: (never used for computation), the others are typed
+CALIB_KEYS = {
+    'format': Str(), 'version': Int(), 'parent_frame': Str(), 'child_frame': Str(),
+    'covariance': Free(), 'covariance_order': Str(), 'method': Str(),
+    'residuals': Map(values=Free()), 'provenance': Map(values=Free()),
+    'condition': Map(values=Free()), 'n_positions': AnyOf((Int(min=0), Null()), 'an integer'),
+    'sigma_translation_m': Num(min=0.0), 'sigma_rotation_rad': Num(min=0.0),
+    'poorly_determined': Str(),
+}
+#: keys of a field file
+FIELD_KEYS = {
+    'format': Str(), 'version': Int(), 'world_frame': Str(), 'datum': Str(), 'method': Str(),
+    'covariance_order': Str(), 'stations': Free(), 'gcps': Free(),
+    'variance_factor': AnyOf((Num(min=0.0), Null()), 'a number >= 0 or null'),
+    'residuals': Map(values=Free()), 'provenance': Map(values=Free()),
+    'covariance_scale': Str(), 'chi2_test_passed': AnyOf((Bool(), Null()), 'true, false or null'),
+    'chi2_bounds': AnyOf((Seq(Num(), 2, 2), Null()), 'a list [low, high] or null'),
+    'dof': AnyOf((Int(min=0), Null()), 'an integer or null'),
+    'rejected': Seq(Map(values=Free())), 'gcps_are': Str(), 'poorly_determined': Str(),
+}
+_TRANSFORM_KEY = re.compile(r'^T_([A-Za-z0-9]+(?:_[0-9]+)?)_([A-Za-z0-9]+(?:_[0-9]+)?)$')
 
 
-def _rigid(path, data, key) -> np.ndarray:
-    T = _matrix(path, data, key, (4, 4))
-    try:
-        return check_transform(T, key)
-    except InputError as e:
-        raise FileFormatError(path, str(e), key) from None
+def _typed(rd: Reader, data: dict, table: dict, exempt=()) -> None:
+    """Refuse keys of ``data`` outside ``table`` (and ``exempt``), check the typed ones."""
+    for k, v in data.items():
+        if k in exempt:
+            continue
+        if k not in table:
+            raise FileFormatError(rd.path, f'unknown key (allowed here: '
+                                  f'{", ".join(sorted({*table, *exempt}))})', str(k))
+        rd.check(v, table[k], k)
 
 
-def _header(path, expected_format) -> dict:
-    data = load_yaml(path)
-    if not isinstance(data, dict):
-        raise FileFormatError(path, 'expected a mapping at the top level')
-    if data.get('format') != expected_format:
-        raise FileFormatError(path, f'expected {expected_format!r}, got {data.get("format")!r}',
-                              'format')
-    if data.get('version') != VERSION:
-        raise FileFormatError(path, f'unsupported version {data.get("version")!r} '
-                              f'(this software reads {VERSION})', 'version')
-    return data
+def _warn_poorly_determined(path, data) -> None:
+    if data.get('poorly_determined'):
+        warnings.warn(f'{path}: poorly determined ({data["poorly_determined"]}); written with '
+                      '--accept-poorly-determined', PoorlyDeterminedWarning, stacklevel=3)
+
+
+def _header(path, expected_format) -> tuple[Reader, dict]:
+    rd = Reader(path)
+    return rd, rd.header(load_yaml(path), expected_format, VERSION)
 
 
 def write_calibration(path, calib: Calibration) -> Path:
@@ -138,19 +156,43 @@ def write_calibration(path, calib: Calibration) -> Path:
     return write_yaml_atomic(path, data)
 
 
-def read_calibration(path) -> Calibration:
-    """Read and validate a calibration file; any problem raises :class:`FileFormatError`."""
-    data = _header(path, CALIB_FORMAT)
-    known = {'format', 'version', 'parent_frame', 'child_frame', 'T_ics_scanner', 'covariance',
-             'covariance_order', 'method', 'residuals', 'provenance'}
-    return Calibration(
-        T_ics_scanner=_rigid(path, data, 'T_ics_scanner'),
-        covariance=_covariance(path, data, 'covariance', 6),
-        method=str(data.get('method', 'unknown')),
+def read_calibration(path, *, parent: str = 'ics', child: str = 'scanner') -> Calibration:
+    """Read and validate a calibration file; any problem raises :class:`FileFormatError`.
+
+    ``parent``/``child``: the frames the consumer uses the transform as (every consumer in
+    the package: ``ics`` -> the globalizer's ``scanner_frame``).  A file of other frames
+    (``parent_frame``/``child_frame`` or its ``T_<parent>_<child>`` key) is refused.  A file
+    marked ``poorly_determined`` is read with a :class:`PoorlyDeterminedWarning`.
+    """
+    rd, data = _header(path, CALIB_FORMAT)
+    want = f'T_{parent}_{child}'
+    pf = rd.string(data, 'parent_frame', default=parent)
+    cf = rd.string(data, 'child_frame', default=child)
+    held = [k for k in data if isinstance(k, str) and _TRANSFORM_KEY.match(k)]
+    if (pf, cf) != (parent, child) or held and want not in held:
+        got = f'{pf} -> {cf}' if (pf, cf) != (parent, child) else ', '.join(held)
+        raise FileFormatError(path, f'a calibration {parent} -> {child} is needed here (key '
+                              f'{want}), the file holds {got}', 'parent_frame'
+                              if (pf, cf) != (parent, child) else held[0])
+    _typed(rd, data, CALIB_KEYS, exempt=(want,))
+    cal = Calibration(
+        T_ics_scanner=rd.rigid(data, want),
+        covariance=rd.covariance(data, 'covariance', 6),
+        method=rd.string(data, 'method', default='unknown'),
         residuals=dict(data.get('residuals') or {}),
         provenance=dict(data.get('provenance') or {}),
-        extra={k: v for k, v in data.items() if k not in known},
+        extra={k: v for k, v in data.items() if k not in _CALIB_CORE and k != want},
     )
+    _warn_poorly_determined(path, data)
+    return cal
+
+
+_CALIB_CORE = {'format', 'version', 'parent_frame', 'child_frame', 'covariance',
+               'covariance_order', 'method', 'residuals', 'provenance'}
+_FIELD_CORE = {'format', 'version', 'world_frame', 'datum', 'method', 'covariance_order',
+               'stations', 'gcps', 'variance_factor', 'residuals', 'provenance'}
+#: the station frames a field holds: the pose frames of the tracker stations and the iGPS
+STATION_FRAME = re.compile(r'^(tracker_[1-9][0-9]*|igps)$')
 
 
 def write_field(path, fld: Field) -> Path:
@@ -176,41 +218,45 @@ def write_field(path, fld: Field) -> Path:
     return write_yaml_atomic(path, data)
 
 
-def read_field(path) -> Field:
-    """Read and validate a field file; any problem raises :class:`FileFormatError`."""
-    data = _header(path, FIELD_FORMAT)
-    raw = data.get('stations')
-    if not isinstance(raw, dict) or not raw:
-        raise FileFormatError(path, 'expected a non-empty mapping of stations', 'stations')
+def read_field(path, *, world_frame: str = 'world') -> Field:
+    """Read and validate a field file; any problem raises :class:`FileFormatError`.
+
+    ``world_frame``: the frame the consumer publishes in (the nodes' ``world_frame``); a
+    field of another world frame is refused, and so is a station that is not a pose frame
+    of the package (``tracker_<k>``, ``igps``: :data:`STATION_FRAME`).
+    """
+    rd, data = _header(path, FIELD_FORMAT)
+    _typed(rd, data, FIELD_KEYS)
+    wf = rd.string(data, 'world_frame', default='world')
+    if wf != world_frame:
+        rd.fail('world_frame', f'{world_frame!r} (the frame this consumer publishes in)', wf)
+    raw = rd.mapping(data, 'stations', non_empty=True)
     stations = {}
     for name, entry in raw.items():
-        key = f'T_world_{name}'
-        if not isinstance(entry, dict):
-            raise FileFormatError(path, 'expected a mapping', f'stations.{name}')
-        try:
-            T = _rigid(path, entry, key)
-            cov = _covariance(path, entry, 'covariance', 6)
-        except FileFormatError as e:
-            raise FileFormatError(path, e.problem, f'stations.{name}.{e.key}') from None
-        stations[str(name)] = Station(str(name), T, cov)
+        key = f'stations.{name}'
+        if not isinstance(name, str) or not STATION_FRAME.match(name):
+            rd.fail(key, 'a station frame tracker_<k> or igps', name)
+        rd.mapping(raw, key, allowed=(f'T_world_{name}', 'covariance'))
+        stations[name] = Station(name, rd.rigid(entry, f'{key}.T_world_{name}'),
+                                 rd.covariance(entry, f'{key}.covariance', 6))
     gcps = {}
-    for k, g in enumerate(data.get('gcps') or []):
-        try:
-            gcps[int(g['id'])] = (_matrix(path, {'xyz': [g['xyz']]}, 'xyz', (1, 3))[0],
-                                  _covariance(path, g, 'covariance', 3))
-        except (KeyError, TypeError):
-            raise FileFormatError(path, 'expected id, xyz and covariance', f'gcps[{k}]') from None
-    known = {'format', 'version', 'world_frame', 'datum', 'method', 'covariance_order',
-             'stations', 'gcps', 'variance_factor', 'residuals', 'provenance'}
-    vf = data.get('variance_factor')
-    return Field(
-        stations=stations, gcps=gcps, datum=str(data.get('datum', 'station1')),
-        method=str(data.get('method', 'unknown')),
-        variance_factor=None if vf is None else float(vf),
+    for k, g in enumerate(rd.items(data, 'gcps', required=False)):
+        key = f'gcps[{k}]'
+        if not isinstance(g, dict):
+            rd.fail(key, 'a mapping {id, xyz, covariance}', g)
+        rd.only(g, key, ('id', 'xyz', 'covariance'))
+        gid = rd.integer(g, f'{key}.id', min=0)
+        if gid in gcps:
+            rd.fail(f'{key}.id', 'a GCP id not used before', gid)
+        gcps[gid] = (rd.vector(g, f'{key}.xyz'), rd.covariance(g, f'{key}.covariance', 3))
+    fld = Field(
+        stations=stations, gcps=gcps, datum=rd.string(data, 'datum', default='station1'),
+        method=rd.string(data, 'method', default='unknown'),
+        variance_factor=rd.optional_number(data, 'variance_factor', min=0.0),
         residuals=dict(data.get('residuals') or {}),
         provenance=dict(data.get('provenance') or {}),
-        world_frame=str(data.get('world_frame', 'world')),
-        extra={k: v for k, v in data.items() if k not in known},
+        world_frame=wf,
+        extra={k: v for k, v in data.items() if k not in _FIELD_CORE},
     )
-
-
+    _warn_poorly_determined(path, data)
+    return fld

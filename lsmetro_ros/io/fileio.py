@@ -14,6 +14,7 @@ import yaml
 from lsmetro_ros import __version__
 from lsmetro_ros.core.plain import json_default as _json_default
 from lsmetro_ros.errors import FileFormatError
+from lsmetro_ros.io.schema import parse_yaml
 
 
 def atomic_write_text(path, text: str) -> Path:
@@ -52,18 +53,21 @@ def write_json_atomic(path, data: Any) -> Path:
 
 
 def load_yaml(path) -> Any:
-    """Load a YAML file; a missing or malformed file raises :class:`FileFormatError`."""
+    """Load a YAML file; a missing, unreadable or malformed file raises
+    :class:`FileFormatError` (aliases bounded: :class:`~lsmetro_ros.io.schema.BoundedSafeLoader`).
+    """
     path = Path(path)
     try:
         text = path.read_text()
     except FileNotFoundError:
         raise FileFormatError(path, 'no such file') from None
+    except IsADirectoryError:
+        raise FileFormatError(path, 'is a directory, not a file') from None
+    except UnicodeDecodeError:
+        raise FileFormatError(path, 'not a text file (not UTF-8)') from None
     except OSError as e:
         raise FileFormatError(path, f'cannot read: {e.strerror}') from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise FileFormatError(path, f'not valid YAML: {e}'.splitlines()[0]) from None
+    return parse_yaml(text, path)
 
 
 def file_sha256(path) -> str:

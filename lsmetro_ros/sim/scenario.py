@@ -18,11 +18,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from lsmetro_ros.core.se3 import check_transform, make_transform
-from lsmetro_ros.errors import FileFormatError, InputError
+from lsmetro_ros.errors import FileFormatError
 from lsmetro_ros.io.fileio import load_yaml
+from lsmetro_ros.io.schema import Int, Map, Num, Reader, Seq, Str
+from lsmetro_ros.io.schema import pose_from_xyz_rpy as pose_from_xyz_rpy  # re-exported
 
 SCENARIO_FORMAT = 'lsmetro-scenario'
 INSTRUMENT_FORMAT = 'lsmetro-instrument'
@@ -74,130 +74,13 @@ def list_instruments() -> list[str]:
 
 
 # ----------------------------------------------------------------------------- validation
-class _Reader:
-    """Typed access to a YAML mapping that raises FileFormatError(path, expectation, key)."""
-
-    def __init__(self, path):
-        self.path = Path(path)
-
-    def fail(self, key, expected, got=None):
-        msg = f'expected {expected}' + ('' if got is None else f', got {got!r}')
-        raise FileFormatError(self.path, msg, key)
-
-    def mapping(self, d, key, *, required=True) -> dict:
-        v = d.get(key.rsplit('.', 1)[-1]) if isinstance(d, dict) else None
-        if v is None:
-            if required:
-                self.fail(key, 'a mapping (missing)')
-            return {}
-        if not isinstance(v, dict):
-            self.fail(key, 'a mapping', type(v).__name__)
-        return v
-
-    def items(self, d, key, *, required=True) -> list:
-        v = d.get(key.rsplit('.', 1)[-1]) if isinstance(d, dict) else None
-        if v is None:
-            if required:
-                self.fail(key, 'a list (missing)')
-            return []
-        if not isinstance(v, list):
-            self.fail(key, 'a list', type(v).__name__)
-        return v
-
-    def number(self, d, key, *, default=None, min=None, max=None, positive=False) -> float:
-        v = d.get(key.rsplit('.', 1)[-1], default) if isinstance(d, dict) else default
-        if v is None:
-            self.fail(key, 'a number (missing)')
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            self.fail(key, 'a number', v)
-        v = float(v)
-        if not np.isfinite(v):
-            self.fail(key, 'a finite number', v)
-        if positive and v <= 0:
-            self.fail(key, 'a positive number', v)
-        if min is not None and v < min:
-            self.fail(key, f'a number >= {min}', v)
-        if max is not None and v > max:
-            self.fail(key, f'a number <= {max}', v)
-        return v
-
-    def integer(self, d, key, *, default=None, min=None) -> int:
-        v = d.get(key.rsplit('.', 1)[-1], default) if isinstance(d, dict) else default
-        if isinstance(v, bool) or not isinstance(v, int):
-            self.fail(key, 'an integer' + (' (missing)' if v is None else ''), v)
-        if min is not None and v < min:
-            self.fail(key, f'an integer >= {min}', v)
-        return int(v)
-
-    def string(self, d, key, *, default=None, choices=None) -> str:
-        v = d.get(key.rsplit('.', 1)[-1], default) if isinstance(d, dict) else default
-        if not isinstance(v, str):
-            self.fail(key, 'a string' + (' (missing)' if v is None else ''), v)
-        if choices is not None and v not in choices:
-            self.fail(key, f'one of {list(choices)}', v)
-        return v
-
-    def vector(self, d, key, n=3, *, default=None, unit=False) -> np.ndarray:
-        v = d.get(key.rsplit('.', 1)[-1], default) if isinstance(d, dict) else default
-        if v is None:
-            self.fail(key, f'a list of {n} numbers (missing)')
-        try:
-            arr = np.asarray(v, dtype=np.float64)
-        except (TypeError, ValueError):
-            self.fail(key, f'a list of {n} numbers', v)
-        if arr.shape != (n,) or not np.all(np.isfinite(arr)):
-            self.fail(key, f'a list of {n} finite numbers', v)
-        if unit:
-            nrm = np.linalg.norm(arr)
-            if nrm < 1e-12:
-                self.fail(key, 'a non-zero direction', v)
-            arr = arr / nrm
-        return arr
-
-    def pose(self, d, key, *, default=None) -> np.ndarray:
-        v = d.get(key.rsplit('.', 1)[-1], default) if isinstance(d, dict) else default
-        if v is None:
-            self.fail(key, 'a pose {xyz: [..], rpy_deg: [..]} or {matrix: 4x4} (missing)')
-        if not isinstance(v, dict):
-            self.fail(key, 'a pose mapping {xyz, rpy_deg} or {matrix}', v)
-        if 'matrix' in v:
-            try:
-                T = np.asarray(v['matrix'], dtype=np.float64)
-                if T.shape == (4, 4) and v.get('orthonormalize', False):
-                    # a matrix printed with few decimals: project onto SO(3) (<= 1e-3 off)
-                    U, _, Vt = np.linalg.svd(T[:3, :3])
-                    R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
-                    if np.abs(R - T[:3, :3]).max() > 1e-3:
-                        raise InputError('matrix', 'a rotation to 1e-3', 'a larger deviation')
-                    T = T.copy()
-                    T[:3, :3] = R
-                return check_transform(T, 'matrix', tol=1e-5)
-            except (TypeError, ValueError, InputError) as e:
-                self.fail(f'{key}.matrix', 'a 4x4 rigid transform', str(e))
-        if 'orthonormalize' in v:
-            self.fail(f'{key}.orthonormalize', 'only beside a matrix')
-        unknown = set(v) - {'xyz', 'rpy_deg'}
-        if unknown:
-            self.fail(key, 'only the keys xyz and rpy_deg (or matrix)', sorted(unknown))
-        xyz = self.vector(v, f'{key}.xyz', default=[0.0, 0.0, 0.0])
-        rpy = self.vector(v, f'{key}.rpy_deg', default=[0.0, 0.0, 0.0])
-        return pose_from_xyz_rpy(xyz, rpy)
+#: the reader of every file validator (lsmetro_ros.io.schema); the old private name stays for
+#: code written against it
+_Reader = Reader
 
 
-def pose_from_xyz_rpy(xyz, rpy_deg) -> np.ndarray:
-    """4x4 from a translation (m) and roll, pitch, yaw (deg): R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    R = Rotation.from_euler('ZYX', np.asarray(rpy_deg, float)[::-1], degrees=True).as_matrix()
-    return make_transform(R, xyz)
-
-
-def _header(reader: _Reader, data, expected_format):
-    if not isinstance(data, dict):
-        reader.fail(None, 'a mapping at the top level', type(data).__name__)
-    if data.get('format') != expected_format:
-        reader.fail('format', repr(expected_format), data.get('format'))
-    if data.get('version') != VERSION:
-        reader.fail('version', f'{VERSION} (the version this software reads)',
-                    data.get('version'))
+def _header(reader: Reader, data, expected_format):
+    reader.header(data, expected_format, VERSION)
 
 
 # ----------------------------------------------------------------------------- instruments
@@ -220,16 +103,53 @@ _REQUIRED = {
     'agv_robot': ('robot', 'agv'),
 }
 
+_HEADER_KEYS = ('format', 'version', 'type', 'model', 'source', 'coverage_k')
+
+#: the keys of each instrument type: top-level key -> None (a value) or its sub-keys (the
+#: models in sim/ read exactly these, with their types and ranges)
+INSTRUMENT_KEYS: dict[str, dict[str, tuple[str, ...] | None]] = {
+    'laser_tracker': {
+        'range': ('mode', 'mpe_const_m', 'mpe_per_m'),
+        'angle': ('mpe_arcsec', 'mpe_const_m', 'mpe_per_m'),
+        'limits': ('min_range_m', 'max_range_m', 'max_elevation_deg'),
+        'timing': ('point_time_s', 'ics_point_time_s', 'slew_s'),
+    },
+    'igps': {
+        'transmitter': ('fan_tilt_deg', 'max_range_m', 'min_range_m'),
+        'noise': ('fan_angle_arcsec', 'systematic_fan_angle_arcsec'),
+        'output_rate_hz': None,
+    },
+    'structured_light_scanner': {
+        'fov_m': None, 'depth_range_m': None, 'standoff_m': None, 'xy_spacing_m': None,
+        'grid_spacing_m': None, 'max_points': None, 'outlier_fraction': None,
+        'max_incidence_deg': None, 'exposure_s': None,
+        'accuracy': ('vde_m', 'per_scan_strain', 'per_scan_rotation_deg',
+                     'per_scan_translation_m'),
+        'self_positioning': ('target_sigma_m', 'view_radius_m', 'frame_step_m', 'min_targets'),
+    },
+    'agv_robot': {
+        'robot': ('model', 'repeatability_m', 'absolute_accuracy_m', 'absolute_accuracy_deg'),
+        'agv': ('placement_mpe_m', 'placement_mpe_deg', 'odometry_mpe_m', 'odometry_mpe_deg'),
+        'settling': ('amplitude_m', 'frequency_hz', 'time_constant_s'),
+        'rates': ('flange_hz', 'moving_hz', 'odom_hz'),
+    },
+}
+
 
 def load_instrument(name_or_path, kind: str | None = None) -> InstrumentSpec:
     """Read and validate an instrument file; ``kind`` (an instrument type) is checked."""
     path = _resolve(name_or_path, 'instruments')
-    rd = _Reader(path)
+    rd = Reader(path)
     data = load_yaml(path)
     _header(rd, data, INSTRUMENT_FORMAT)
     typ = rd.string(data, 'type', choices=INSTRUMENT_TYPES)
     if kind is not None and typ != kind:
         rd.fail('type', f'a {kind} instrument file', typ)
+    keys = INSTRUMENT_KEYS[typ]
+    rd.only(data, None, (*_HEADER_KEYS, *keys))
+    for key, sub in keys.items():
+        if sub is not None:
+            rd.mapping(data, key, required=False, allowed=sub)
     source = rd.string(data, 'source')
     if not source.strip():
         rd.fail('source', 'the spec source (datasheet or paper section)', source)
@@ -321,20 +241,64 @@ class Scenario:
 
 
 def _merge(base, child):
-    """Deep-merge mappings (child wins, ``null`` deletes); lists and scalars are replaced."""
+    """Deep-merge mappings (child wins, ``null`` deletes); lists and scalars are replaced.
+
+    An explicitly empty mapping replaces the base's mapping (``stations: {}`` means no
+    stations, never the base's stations)."""
     if isinstance(base, dict) and isinstance(child, dict):
         out = dict(base)
         for k, v in child.items():
             if v is None:
                 out.pop(k, None)
+            elif v == {} or isinstance(v, dict) and 'matrix' in v:
+                out[k] = copy.deepcopy(v)   # {} is no inheritance; a matrix is a whole pose
             else:
                 out[k] = _merge(base[k], v) if k in base else copy.deepcopy(v)
         return out
     return copy.deepcopy(child)
 
 
+#: the top-level keys of a scenario file (``extends`` is resolved before validation)
+SCENARIO_KEYS = ('format', 'version', 'extends', 'name', 'description', 'source',
+                 'world_frame', 'volume', 'instruments', 'stations', 'designs', 'igps',
+                 'artifacts', 'rig', 'plan', 'options')
+_ARTIFACT_KEYS = ('name', 'design', 'type', 'pose', 'frame', 'kind', 'id_base', 'elements',
+                  'calibration_sigma_m', 'certified', 'occludes')
+_ELEMENT_KEYS = {
+    'nest': ('ball_diameter_m', 'scan_ball', 'igps_receiver', 'normal'),
+    'ceramic_sphere': ('diameter_m', 'normal', 'stem_m'),
+    'tooling_ball': ('diameter_m', 'normal', 'stem_m'),
+    'plane_patch': ('normal', 'x_axis', 'size_m', 'thickness_m', 'holes'),
+    'cylinder': ('axis', 'radius_m', 'length_m'),
+}
+_RANGE = Seq(Num(), 2, 2)
+#: ``options``: settings read by the reproductions (verify/chen) and the cell
+OPTIONS = Map({
+    'tracker_gross_errors': Map({'fraction': Num(0.0, 1.0), 'min_m': Num(min=0.0),
+                                 'max_m': Num(min=0.0)},
+                                required=('fraction', 'min_m', 'max_m')),
+    'rrt': Map({'artifact': Str(),
+                'grid': Map({'x': _RANGE, 'y': _RANGE, 'spacing_m': Num(positive=True)},
+                            required=('x', 'y', 'spacing_m')),
+                'circles': Seq(Map({'radius_m': Num(positive=True),
+                                    'spacing_m': Num(positive=True)},
+                                   required=('radius_m', 'spacing_m')), 1)},
+               required=('artifact',)),
+    'sweep': Map({'artifact': Str(),
+                  'line': Map({'x': _RANGE, 'y': Num()}, required=('x',)),
+                  'arc': Map({'radius_m': Num(positive=True), 'z_m': Num(), 'deg': _RANGE},
+                             required=('radius_m', 'deg')),
+                  'station_half_width_m': Num(positive=True),
+                  'station_half_width_deg': Num(positive=True)},
+                 required=('artifact',)),
+    'ring': Map({'artifact': Str(), 'hole_id': Int(min=0), 'diameter_mm': Num(positive=True),
+                 'height_m': Num(positive=True)},
+                required=('artifact', 'diameter_mm', 'height_m')),
+})
+
+
 def _load_raw(path: Path, depth: int = 0) -> dict:
-    rd = _Reader(path)
+    rd = Reader(path)
     data = load_yaml(path)
     if not isinstance(data, dict):
         rd.fail(None, 'a mapping at the top level', type(data).__name__)
@@ -358,11 +322,12 @@ def load_scenario(name_or_path) -> Scenario:
         raise FileFormatError(path, f'no scenario {name_or_path!r}; built-ins: '
                               f'{", ".join(list_scenarios())}')
     data = _load_raw(path)
-    rd = _Reader(path)
+    rd = Reader(path)
     _header(rd, data, SCENARIO_FORMAT)
+    rd.only(data, None, SCENARIO_KEYS)
     name = rd.string(data, 'name')
     world = rd.string(data, 'world_frame', default='world')
-    vol = rd.mapping(data, 'volume')
+    vol = rd.mapping(data, 'volume', allowed=('min', 'max'))
     vmin, vmax = rd.vector(vol, 'volume.min'), rd.vector(vol, 'volume.max')
     if np.any(vmax <= vmin):
         rd.fail('volume', 'max > min on every axis', {'min': vmin.tolist(),
@@ -390,6 +355,8 @@ def load_scenario(name_or_path) -> Scenario:
         rd.fail('instruments.tracker', 'a tracker instrument when stations are given')
 
     designs = rd.mapping(data, 'designs', required=False)
+    for dname, d in designs.items():
+        rd.only(d, f'designs.{dname}', _ARTIFACT_KEYS)
     igps = _igps(rd, rd.mapping(data, 'igps', required=False))
     frames = dict(stations)
     if igps:
@@ -409,16 +376,18 @@ def load_scenario(name_or_path) -> Scenario:
     plan = _plan(rd, rd.mapping(data, 'plan'), stations, artifacts, seen_ids, instruments,
                  rig, igps)
     return Scenario(
-        name=name, path=path, description=str(data.get('description', '')),
+        name=name, path=path, description=rd.string(data, 'description', default=''),
         source=rd.string(data, 'source', default=''), world_frame=world,
         volume=(vmin, vmax), instruments=instruments, stations=stations,
         artifacts=artifacts, rig=rig, igps=igps, plan=plan,
-        options=dict(data.get('options') or {}), raw=data)
+        options=rd.check(rd.mapping(data, 'options', required=False), OPTIONS, 'options'),
+        raw=data)
 
 
-def _artifact(rd: _Reader, a, key, designs, seen_ids, frames) -> Artifact:
+def _artifact(rd: Reader, a, key, designs, seen_ids, frames) -> Artifact:
     if not isinstance(a, dict):
         rd.fail(key, 'an artifact mapping', a)
+    rd.only(a, key, _ARTIFACT_KEYS)
     name = rd.string(a, f'{key}.name')
     key = f'artifacts.{name}'
     elems_raw = a.get('elements')
@@ -448,7 +417,8 @@ def _artifact(rd: _Reader, a, key, designs, seen_ids, frames) -> Artifact:
     for j, e in enumerate(elems_raw):
         elements.append(_element(rd, e, f'{key}.elements[{j}]', id_base, seen_ids, name))
     return Artifact(name, typ, T, KINDS[kind_name], elements, sigma,
-                    bool(a.get('certified', sigma > 0)), bool(a.get('occludes', True)))
+                    rd.boolean(a, f'{key}.certified', default=sigma > 0),
+                    rd.boolean(a, f'{key}.occludes', default=True))
 
 
 def _claim(rd, seen_ids, gid, key, owner):
@@ -458,18 +428,19 @@ def _claim(rd, seen_ids, gid, key, owner):
     seen_ids[gid] = owner
 
 
-def _element(rd: _Reader, e, key, id_base, seen_ids, owner) -> Element:
+def _element(rd: Reader, e, key, id_base, seen_ids, owner) -> Element:
     if not isinstance(e, dict):
         rd.fail(key, 'an element mapping', e)
     typ = rd.string(e, f'{key}.type', choices=ELEMENT_TYPES)
+    rd.only(e, key, ('type', 'id', 'xyz', *_ELEMENT_KEYS[typ]))
     gid = id_base + rd.integer(e, f'{key}.id', min=0)
     _claim(rd, seen_ids, gid, f'{key}.id', owner)
     xyz = rd.vector(e, f'{key}.xyz')
     el = Element(gid, typ, xyz)
     if typ == 'nest':
         el.radius = rd.number(e, f'{key}.ball_diameter_m', default=0.0381, positive=True) / 2
-        el.scan_ball = bool(e.get('scan_ball', False))
-        el.igps_receiver = bool(e.get('igps_receiver', False))
+        el.scan_ball = rd.boolean(e, f'{key}.scan_ball', default=False)
+        el.igps_receiver = rd.boolean(e, f'{key}.igps_receiver', default=False)
         el.normal = rd.vector(e, f'{key}.normal', default=[0, 0, 1], unit=True)
     elif typ in ('ceramic_sphere', 'tooling_ball'):
         el.radius = rd.number(e, f'{key}.diameter_m', positive=True) / 2
@@ -489,6 +460,7 @@ def _element(rd: _Reader, e, key, id_base, seen_ids, owner) -> Element:
             hk = f'{key}.holes[{h}]'
             if not isinstance(hole, dict):
                 rd.fail(hk, 'a hole mapping {id, uv_m, diameter_m}', hole)
+            rd.only(hole, hk, ('id', 'uv_m', 'diameter_m'))
             hid = id_base + rd.integer(hole, f'{hk}.id', min=0)
             _claim(rd, seen_ids, hid, f'{hk}.id', owner)
             uv = rd.vector(hole, f'{hk}.uv_m', 2)
@@ -503,9 +475,11 @@ def _element(rd: _Reader, e, key, id_base, seen_ids, owner) -> Element:
     return el
 
 
-def _rig(rd: _Reader, rig, seen_ids) -> dict:
+def _rig(rd: Reader, rig, seen_ids) -> dict:
     if not rig:
         return {}
+    rd.only(rig, 'rig', ('T_ics_scanner', 'T_flange_scanner', 'calibration_sigma_m', 'id_base',
+                         'ics_nests', 'igps_receivers'))
     out: dict[str, Any] = {
         'T_ics_scanner': rd.pose(rig, 'rig.T_ics_scanner'),
         'T_flange_scanner': rd.pose(rig, 'rig.T_flange_scanner',
@@ -518,6 +492,7 @@ def _rig(rd: _Reader, rig, seen_ids) -> dict:
         k = f'rig.ics_nests[{i}]'
         if not isinstance(n, dict):
             rd.fail(k, 'a mapping {id, xyz}', n)
+        rd.only(n, k, ('id', 'xyz'))
         gid = id_base + rd.integer(n, f'{k}.id', min=0)
         _claim(rd, seen_ids, gid, f'{k}.id', 'rig')
         nests.append((gid, rd.vector(n, f'{k}.xyz')))
@@ -529,6 +504,7 @@ def _rig(rd: _Reader, rig, seen_ids) -> dict:
         k = f'rig.igps_receivers[{i}]'
         if not isinstance(n, dict):
             rd.fail(k, 'a mapping {id, sensor, xyz}', n)
+        rd.only(n, k, ('id', 'sensor', 'xyz'))
         recv.append((rd.integer(n, f'{k}.id', min=0), rd.integer(n, f'{k}.sensor', min=0),
                      rd.vector(n, f'{k}.xyz')))
     if recv and len(recv) < 3:
@@ -537,14 +513,16 @@ def _rig(rd: _Reader, rig, seen_ids) -> dict:
     return out
 
 
-def _igps(rd: _Reader, ig) -> dict:
+def _igps(rd: Reader, ig) -> dict:
     if not ig:
         return {}
+    rd.only(ig, 'igps', ('T_world_igps', 'transmitters'))
     out = {'T_world_igps': rd.pose(ig, 'igps.T_world_igps'), 'transmitters': []}
     for i, t in enumerate(rd.items(ig, 'igps.transmitters')):
         k = f'igps.transmitters[{i}]'
         if not isinstance(t, dict):
             rd.fail(k, 'a mapping {id, pose}', t)
+        rd.only(t, k, ('id', 'pose'))
         out['transmitters'].append((rd.integer(t, f'{k}.id', min=0), rd.pose(t, f'{k}.pose')))
     if len(out['transmitters']) < 2:
         rd.fail('igps.transmitters', 'at least 2 transmitters', len(out['transmitters']))
@@ -572,7 +550,8 @@ def _targets(rd, ref, key, artifacts, seen_ids) -> list[int]:
     return out
 
 
-def _plan(rd: _Reader, plan, stations, artifacts, seen_ids, instruments, rig, igps) -> dict:
+def _plan(rd: Reader, plan, stations, artifacts, seen_ids, instruments, rig, igps) -> dict:
+    rd.only(plan, 'plan', ('timing', 'survey', 'agv_stations', 'tracker_station'))
     timing_raw = rd.mapping(plan, 'plan.timing', required=False)
     defaults = {'agv_drive_s': 20.0, 'robot_move_s': 3.0, 'settle_s': 1.0, 'dwell_s': 6.0,
                 'station_change_s': 60.0, 'scan_repeat_s': 1.5, 'start_s': 1.0}
@@ -586,6 +565,8 @@ def _plan(rd: _Reader, plan, stations, artifacts, seen_ids, instruments, rig, ig
         k = f'plan.survey[{i}]'
         if not isinstance(s, dict):
             rd.fail(k, 'a mapping {station, targets, repeats}', s)
+        rd.only(s, k, ('station', 'targets', 'repeats', 'probe', 'probe_points',
+                       'smr_diameter_m'))
         st = rd.string(s, f'{k}.station')
         if st not in stations:
             rd.fail(f'{k}.station', f'one of the stations {sorted(stations)}', st)
@@ -612,17 +593,21 @@ def _plan(rd: _Reader, plan, stations, artifacts, seen_ids, instruments, rig, ig
         k = f'plan.agv_stations[{i}]'
         if not isinstance(s, dict):
             rd.fail(k, 'a mapping {name, pose, viewpoints}', s)
+        rd.only(s, k, ('name', 'carrier', 'pose', 'tracker_station', 'survey',
+                       'survey_repeats', 'viewpoints'))
         carrier = rd.string(s, f'{k}.carrier', default='agv_robot',
                             choices=['agv_robot', 'handheld'])
         if carrier == 'agv_robot' and 'agv_robot' not in instruments:
             rd.fail('instruments.agv_robot', 'an agv_robot instrument for AGV stations')
         if 'scanner' not in instruments:
             rd.fail('instruments.scanner', 'a scanner instrument for scan stations')
-        entry = {'name': str(s.get('name', f'station{i + 1}')), 'carrier': carrier,
+        entry = {'name': rd.string(s, f'{k}.name', default=f'station{i + 1}'),
+                 'carrier': carrier,
                  'pose': rd.pose(s, f'{k}.pose') if carrier == 'agv_robot' else None,
                  'tracker_station': None, 'survey': [], 'viewpoints': []}
         ts = s.get('tracker_station', plan.get('tracker_station'))
         if ts is not None:
+            rd.string({'tracker_station': ts}, f'{k}.tracker_station')
             if ts not in stations:
                 rd.fail(f'{k}.tracker_station', f'one of {sorted(stations)}', ts)
             if carrier == 'agv_robot' and not rig.get('ics_nests'):
@@ -641,9 +626,11 @@ def _plan(rd: _Reader, plan, stations, artifacts, seen_ids, instruments, rig, ig
             vk = f'{k}.viewpoints[{j}]'
             if not isinstance(v, dict):
                 rd.fail(vk, 'a viewpoint mapping {look_at, direction}', v)
+            rd.only(v, vk, ('name', 'look_at', 'direction', 'up', 'offset_m', 'frame', 'scans'))
             look = v.get('look_at')
             R_frame = None
             if isinstance(look, dict):  # {artifact: name, xyz: [..]}: a point of an artifact
+                rd.only(look, f'{vk}.look_at', ('artifact', 'xyz'))
                 an = rd.string(look, f'{vk}.look_at.artifact')
                 arts = {a.name: a for a in artifacts}
                 if an not in arts:
@@ -666,7 +653,7 @@ def _plan(rd: _Reader, plan, stations, artifacts, seen_ids, instruments, rig, ig
             else:
                 look = rd.vector(v, f'{vk}.look_at')
             entry['viewpoints'].append({
-                'name': str(v.get('name', f'{entry["name"]}/vp{j + 1}')),
+                'name': rd.string(v, f'{vk}.name', default=f'{entry["name"]}/vp{j + 1}'),
                 'look_at': look,
                 'direction': rd.vector(v, f'{vk}.direction', default=[0, 0, 1], unit=True),
                 'up': rd.vector(v, f'{vk}.up', default=[1, 0, 0], unit=True),
