@@ -90,13 +90,13 @@ def _progress(quiet):
 
 def load_certificates(bag, *, certificates=None, scenario=None) -> tuple[dict, str]:
     """Certificate data and its source (see the module docstring for the order)."""
-    from lsmetro_ros.io.fileio import load_yaml
+    from lsmetro_ros.io.configs import load_certificates as load_checked
 
     if certificates is not None:
-        return load_yaml(certificates), str(certificates)
+        return load_checked(certificates), str(certificates)
     p = Path(bag) / 'certificates.yaml'
     if p.exists():
-        return load_yaml(p), str(p)
+        return load_checked(p), str(p)
     if scenario is not None:
         from lsmetro_ros.sim.cell import Cell
 

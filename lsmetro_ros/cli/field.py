@@ -137,14 +137,14 @@ def certificates_from_scenario(scenario) -> dict:
 def load_calibrations(bag, *, bars=None, scenario=None, warn=print):
     """Bar calibrations and their source (see the module docstring for the order)."""
     from lsmetro_ros.core.fieldbuild import calibrations_from_dict
-    from lsmetro_ros.io.fileio import load_yaml
+    from lsmetro_ros.io.configs import load_certificates as load_checked
 
     if bars is not None:
-        return calibrations_from_dict(load_yaml(bars), source=str(bars)), str(bars)
+        return calibrations_from_dict(load_checked(bars), source=str(bars)), str(bars)
     for name in ('certificates.yaml', 'bars.yaml') if bag is not None else ():
         p = Path(bag) / name
         if p.exists():
-            return calibrations_from_dict(load_yaml(p), source=str(p)), str(p)
+            return calibrations_from_dict(load_checked(p), source=str(p)), str(p)
     if scenario is not None:
         return (calibrations_from_dict(certificates_from_scenario(scenario),
                                        source=f'scenario {scenario}'), f'scenario {scenario}')

@@ -61,7 +61,9 @@ def globalize_bag(bag, out, *, calib, field, cloud_topic='/scanner/points', pose
     from lsmetro_ros.io.extrinsics import read_calibration, read_field
     from lsmetro_ros.io.fileio import provenance, write_json_atomic
 
-    ext = G.Extrinsics.from_files(read_calibration(calib), read_field(field),
+    cfg = config or G.GlobalizerConfig()
+    ext = G.Extrinsics.from_files(read_calibration(calib, child=cfg.scanner_frame),
+                                  read_field(field, world_frame=cfg.world_frame),
                                   {'calibration_file': str(calib), 'field_file': str(field)})
     info = bag_info(bag)
     topics = info['topics']
@@ -72,7 +74,6 @@ def globalize_bag(bag, out, *, calib, field, cloud_topic='/scanner/points', pose
     for t in (cloud_topic, pose_topic):
         if t not in topics:
             raise FileFormatError(bag, f'topic {t} is not in the bag ({sorted(topics)})')
-    cfg = config or G.GlobalizerConfig()
     n_clouds = topics[cloud_topic]['count']
     drops: list[tuple[str, str]] = []
     ts = None

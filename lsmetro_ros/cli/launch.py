@@ -54,10 +54,10 @@ def load_graph(path, *, overrides: dict[str, Any] | None = None) -> dict[str, An
     parameters: graph-wide, then the node's, then ``overrides``).
     """
     from lsmetro_ros.cli.run import list_nodes
-    from lsmetro_ros.io.fileio import load_yaml
+    from lsmetro_ros.io.configs import load_graph_file
 
     path = Path(path)
-    data = load_yaml(path)
+    data = load_graph_file(path)   # unknown keys and wrong types refused by key path
     if not isinstance(data, dict) or not isinstance(data.get('nodes'), list) or \
             not data['nodes']:
         raise FileFormatError(path, 'expected a mapping with a non-empty list of nodes',

@@ -58,19 +58,12 @@ def short_repr(v: Any) -> str:
 
 
 # ----------------------------------------------------------------------------- loading
-class BoundedSafeLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` that counts, while composing, the nodes each alias stands for.
-
-    A node's expanded size is 1 + the expanded sizes of its children (an alias counts as
-    the whole node it refers to).  When the nodes added through aliases pass
-    :data:`MAX_ALIAS_NODES`, composing stops with a ``ComposerError``: the work done is
-    proportional to the file's length, never to its expansion.
-    """
+class _AliasBound:
+    """The composer step of :class:`BoundedSafeLoader` (a mixin before a Composer)."""
 
     max_alias_nodes = MAX_ALIAS_NODES
 
-    def __init__(self, stream):
-        super().__init__(stream)
+    def _init_bound(self) -> None:
         self._sizes: dict[int, int] = {}
         self._alias_nodes = 0
 
@@ -100,11 +93,48 @@ class BoundedSafeLoader(yaml.SafeLoader):
         return node
 
 
+class BoundedSafeLoader(_AliasBound, yaml.SafeLoader):
+    """``yaml.SafeLoader`` that counts, while composing, the nodes each alias stands for.
+
+    A node's expanded size is 1 + the expanded sizes of its children (an alias counts as
+    the whole node it refers to).  When the nodes added through aliases pass
+    :data:`MAX_ALIAS_NODES`, composing stops with a ``ComposerError``: the work done is
+    proportional to the file's length, never to its expansion.
+    """
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._init_bound()
+
+
+try:
+    from yaml._yaml import CParser
+except ImportError:     # PyYAML without libyaml: the pure-Python loader
+    CParser = None
+
+if CParser is not None:
+    class BoundedCSafeLoader(_AliasBound, yaml.composer.Composer, CParser,
+                             yaml.constructor.SafeConstructor, yaml.resolver.Resolver):
+        """:class:`BoundedSafeLoader` on libyaml's C parser (events from C, nodes composed
+        in Python with the bound): about 5x faster than the pure-Python loader."""
+
+        def __init__(self, stream):
+            CParser.__init__(self, stream)
+            yaml.composer.Composer.__init__(self)
+            yaml.constructor.SafeConstructor.__init__(self)
+            yaml.resolver.Resolver.__init__(self)
+            self._init_bound()
+
+    _LOADER: type = BoundedCSafeLoader
+else:
+    _LOADER = BoundedSafeLoader
+
+
 def parse_yaml(text: str, path: object = '<string>') -> Any:
     """Parse YAML ``text`` with :class:`BoundedSafeLoader`; any problem raises
     :class:`FileFormatError` naming ``path`` and the line."""
     try:
-        return yaml.load(text, Loader=BoundedSafeLoader)  # noqa: S506 - a SafeLoader
+        return yaml.load(text, Loader=_LOADER)  # noqa: S506 - a SafeLoader
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
@@ -455,7 +485,8 @@ def _check(rd: Reader, v, spec, key):
             if r not in v:
                 rd.fail(join(key, r), 'a value (missing)')
         for k, x in v.items():
-            sub = spec.fields.get(k, spec.values) if isinstance(k, str) else None
+            sub = spec.fields.get(k) if isinstance(k, str) else None
+            sub = spec.values if sub is None else sub
             if sub is None:
                 allowed = ', '.join(sorted(spec.fields)) or '(none)'
                 raise FileFormatError(rd.path, f'unknown key (allowed here: {allowed})',

@@ -87,7 +87,7 @@ class FeatureNode(Node):
             c = read_calibration(self.p['calibration_file'])
             self.calib = (c.T_ics_scanner, c.covariance)
         if self.p['field_file']:
-            f = read_field(self.p['field_file'])
+            f = read_field(self.p['field_file'], world_frame=self.p['world_frame'])
             name = self.p['station'] or next(iter(f.stations))
             if name not in f.stations:
                 raise LsmetroError(f'{self.p["field_file"]}: no station {name!r} '

@@ -116,8 +116,10 @@ def tune_malloc() -> bool:
         return False
 
 
-def load_extrinsics(calibration_file: str, field_file: str) -> G.Extrinsics:
-    """Read both files (raises :class:`lsmetro_ros.errors.FileFormatError` naming the file)."""
+def load_extrinsics(calibration_file: str, field_file: str, *, scanner_frame: str = 'scanner',
+                    world_frame: str = 'world') -> G.Extrinsics:
+    """Read both files (raises :class:`lsmetro_ros.errors.FileFormatError` naming the file);
+    the calibration must be ``ics -> scanner_frame``, the field's world ``world_frame``."""
     from lsmetro_ros.errors import FileFormatError
     from lsmetro_ros.io.extrinsics import read_calibration, read_field
 
@@ -125,7 +127,8 @@ def load_extrinsics(calibration_file: str, field_file: str) -> G.Extrinsics:
         raise FileFormatError('<calibration_file>', 'parameter calibration_file is not set')
     if not field_file:
         raise FileFormatError('<field_file>', 'parameter field_file is not set')
-    return G.Extrinsics.from_files(read_calibration(calibration_file), read_field(field_file),
+    return G.Extrinsics.from_files(read_calibration(calibration_file, child=scanner_frame),
+                                   read_field(field_file, world_frame=world_frame),
                                    {'calibration_file': calibration_file,
                                     'field_file': field_file})
 
@@ -152,7 +155,8 @@ class GlobalizerNode(Node):
         p = self.p = C.declare_params(self, DEFAULTS)
         for k, v in p.items():
             self._check_param(k, v)
-        ext = load_extrinsics(p['calibration_file'], p['field_file'])  # refuses to start
+        ext = load_extrinsics(p['calibration_file'], p['field_file'],  # refuses to start
+                              scanner_frame=p['scanner_frame'], world_frame=p['world_frame'])
         self._file_keys = {k: _file_key(v) for k, v in ext.sources.items()}
         self.core = G.Globalizer(ext, self._config(), emit=self._emit, on_drop=self._on_drop)
         self.diag = C.Diagnostics(self, 'globalizer')
@@ -293,7 +297,8 @@ class GlobalizerNode(Node):
         ext = None
         if any(k in new for k in files):
             try:
-                ext = load_extrinsics(files['calibration_file'], files['field_file'])
+                frames = {k: new.get(k, self.p[k]) for k in ('scanner_frame', 'world_frame')}
+                ext = load_extrinsics(files['calibration_file'], files['field_file'], **frames)
             except LsmetroError as e:
                 self.get_logger().error(f'parameter change refused: {e}')
                 return SetParametersResult(successful=False, reason=str(e))
@@ -320,7 +325,9 @@ class GlobalizerNode(Node):
         if keys == self._file_keys:
             return
         try:
-            ext = load_extrinsics(sources['calibration_file'], sources['field_file'])
+            ext = load_extrinsics(sources['calibration_file'], sources['field_file'],
+                                  scanner_frame=self.p['scanner_frame'],
+                                  world_frame=self.p['world_frame'])
         except LsmetroError as e:
             self._file_keys = keys     # report once per change, keep the old extrinsics
             c = self.core.counters

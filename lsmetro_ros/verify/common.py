@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from lsmetro_ros.core.plain import to_plain as _plain
-from lsmetro_ros.errors import FileFormatError, InputError
+from lsmetro_ros.errors import InputError
 from lsmetro_ros.sim.scenario import config_dir
 
 CONFIG_DIR = config_dir() / 'verify'
@@ -81,17 +81,14 @@ def scenario_available(name: str) -> bool:
 
 def load_config(name_or_path: str) -> dict[str, Any]:
     """A verification config: ``config/verify/<name>.yaml`` or a path."""
-    from lsmetro_ros.io.fileio import load_yaml
+    from lsmetro_ros.io.configs import load_verify_config
 
     p = Path(name_or_path)
     if not p.suffix:
         p = CONFIG_DIR / f'{name_or_path}.yaml'
     if not p.is_file():
         raise InputError('config', f'a file in {CONFIG_DIR} or a path', str(name_or_path))
-    data = load_yaml(p)
-    if not isinstance(data, dict) or data.get('format') != 'lsmetro-verify':
-        raise FileFormatError(p, "a mapping with format: lsmetro-verify", 'format')
-    return data
+    return load_verify_config(p)   # unknown keys and wrong types refused by key path
 
 
 def progress_printer(quiet: bool = False):
