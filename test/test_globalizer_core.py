@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from lsmetro_ros.core import cloud_transform as CT
 from lsmetro_ros.core import globalize as G
 from lsmetro_ros.core.se3 import (
     boxplus,
@@ -215,8 +216,8 @@ def test_point_covariance_fields_match_se3_and_monte_carlo():
     g = out.view(tr.output_dtype())
     p = np.stack([a['x'], a['y'], a['z']], 1).astype(np.float64)
     C = point_covariance_from_pose(T, cov6, p, cov_s)
-    for k, (i, j) in enumerate(G._COV_ENTRIES):
-        np.testing.assert_allclose(g[G._COV_NAMES[k]], C[:, i, j], rtol=1e-5,
+    for k, (i, j) in enumerate(CT._COV_ENTRIES):
+        np.testing.assert_allclose(g[CT._COV_NAMES[k]], C[:, i, j], rtol=1e-5,
                                    atol=1e-7 * np.abs(C).max())
     sig = G.CloudTransformer(h.fields, h.point_step, uncertainty='sigma')
     out2 = np.zeros(h.n_points * sig.out_step, dtype=np.uint8)
@@ -234,7 +235,7 @@ def test_point_covariance_fields_match_se3_and_monte_carlo():
     q = T[:3, :3] @ p0
     m = np.array([1, *q, *(q * q), q[0] * q[1], q[0] * q[2], q[1] * q[2]])
     cov_pred = np.zeros((3, 3))
-    for k, (i, j) in enumerate(G._COV_ENTRIES):
+    for k, (i, j) in enumerate(CT._COV_ENTRIES):
         cov_pred[i, j] = cov_pred[j, i] = W[k] @ m
     np.testing.assert_allclose(np.cov(pw.T), cov_pred, rtol=0.06, atol=0.03 * cov_pred.max())
 

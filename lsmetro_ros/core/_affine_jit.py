@@ -1,6 +1,6 @@
 """The globalizer's point loop compiled with numba: one pass over the cloud.
 
-:meth:`lsmetro_ros.core.globalize.CloudTransformer.transform` spends its time in numpy's
+:meth:`lsmetro_ros.core.cloud_transform.CloudTransformer.transform` spends its time in numpy's
 separate passes (casts in, a matrix product, strided writes, the pass-through copy: about a
 dozen loops per block).  :func:`affine_into` does the same work in one loop per point: it
 reads each input point once and writes each output point once, so it runs near the

@@ -3,63 +3,33 @@
 Works on anything with the PointCloud2 fields' attributes (``name``, ``offset``,
 ``datatype``, ``count``): rclpy messages, rosbags messages, or :class:`FieldSpec`.
 The data buffer is viewed, not copied: ``cloud_array(fields, point_step, data)``.
+
+The PointField table, :class:`FieldSpec` (the wire format's
+:class:`lsmetro_ros.core.cdr.FieldInfo`), :func:`dtype_from_fields` and
+:func:`fields_from_dtype` are :mod:`lsmetro_ros.core.cdr`'s: one table for the package.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from lsmetro_ros.core.cdr import (  # noqa: F401 - the PointField names, re-exported
+    FLOAT32,
+    FLOAT64,
+    INT8,
+    INT16,
+    INT32,
+    UINT8,
+    UINT16,
+    UINT32,
+    dtype_from_fields,
+    fields_from_dtype,
+)
+from lsmetro_ros.core.cdr import FieldInfo as FieldSpec
 from lsmetro_ros.errors import InputError
 
-# sensor_msgs/PointField datatypes
-INT8, UINT8, INT16, UINT16, INT32, UINT32, FLOAT32, FLOAT64 = range(1, 9)
-_NP = {INT8: 'i1', UINT8: 'u1', INT16: 'i2', UINT16: 'u2', INT32: 'i4', UINT32: 'u4',
-       FLOAT32: 'f4', FLOAT64: 'f8'}
-_DT = {np.dtype(v).newbyteorder('<'): k for k, v in _NP.items()}
-
-
-@dataclass(frozen=True)
-class FieldSpec:
-    """One PointField: name, byte offset, datatype code, count."""
-
-    name: str
-    offset: int
-    datatype: int
-    count: int = 1
-
-
-def dtype_from_fields(fields, point_step: int, *, is_bigendian: bool = False) -> np.dtype:
-    """The numpy structured dtype (itemsize ``point_step``) of a PointCloud2 layout."""
-    if is_bigendian:
-        raise InputError('is_bigendian', 'a little-endian cloud', 'big-endian')
-    names, formats, offsets = [], [], []
-    for f in fields:
-        if f.datatype not in _NP:
-            raise InputError(f'field {f.name!r}', 'a PointField datatype 1..8', f.datatype)
-        base = np.dtype('<' + _NP[f.datatype])
-        fmt = base if f.count == 1 else np.dtype((base, (f.count,)))
-        if f.offset + fmt.itemsize > point_step:
-            raise InputError('point_step', f'>= {f.offset + fmt.itemsize} for field '
-                             f'{f.name!r}', point_step)
-        names.append(f.name)
-        formats.append(fmt)
-        offsets.append(f.offset)
-    return np.dtype({'names': names, 'formats': formats, 'offsets': offsets,
-                     'itemsize': point_step})
-
-
-def fields_from_dtype(dtype: np.dtype) -> list[FieldSpec]:
-    """PointField specs of a structured dtype (packed or padded)."""
-    out = []
-    for name in dtype.names:
-        sub, off = dtype.fields[name][:2]
-        base, shape = (sub.base, sub.shape) if sub.shape else (sub, ())
-        code = _DT.get(base.newbyteorder('<'))
-        if code is None:
-            raise InputError(f'field {name!r}', 'a PointField-compatible dtype', str(base))
-        out.append(FieldSpec(name, off, code, int(np.prod(shape)) if shape else 1))
-    return out
+__all__ = ['FieldSpec', 'dtype_from_fields', 'fields_from_dtype', 'cloud_array', 'xyz_dtype',
+           'points_to_structured', 'structured_xyz', 'INT8', 'UINT8', 'INT16', 'UINT16',
+           'INT32', 'UINT32', 'FLOAT32', 'FLOAT64']
 
 
 def cloud_array(fields, point_step: int, data, width: int, height: int = 1, *,
