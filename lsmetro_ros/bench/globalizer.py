@@ -13,6 +13,13 @@
   ``relay_*``: the same with the ``relay`` node (republishes the bytes unchanged).
   Throughput is (received - 1) * points / (last receipt - first receipt).
 * ``dropped``: clouds published and not received, globalizer run; ``relay_dropped``.
+* ``--overload F``: one more globalizer run at ``F`` times the rate the node sustains (its
+  per-cloud transform + publish time in the first run's diagnostics; the receive is not in
+  it, so the real overload is higher), ``--overload-clouds`` clouds. ``overload`` in the
+  JSON: ``sent`` (published by the publisher), ``globalized`` (the node's ``published``),
+  ``counted_drops`` (its ``dropped_<reason>`` of clouds, ``lost`` included), ``dds_lost``
+  (the QoS message-lost events, diagnostic), ``unaccounted = sent - globalized -
+  counted_drops`` and ``unaccounted_ratio`` (target <= 0.01).
 
 The DDS processes use the transport profile in force: ``--transport`` (``default``:
 config/dds/lsmetro_fastdds.xml as the nodes use it; ``builtin``: Fast DDS's own defaults;
@@ -53,6 +60,11 @@ def add_arguments(parser) -> None:
     parser.add_argument('--no-malloc-tuning', action='store_true',
                         help='run the DDS processes with LSMETRO_MALLOC_TUNING=0')
     parser.add_argument('--timeout', type=float, default=120.0, help='per DDS run (s)')
+    parser.add_argument('--overload', type=float, default=0.0, metavar='F',
+                        help='add a run at F x the sustainable rate and report the drop '
+                             'accounting (0: off)')
+    parser.add_argument('--overload-clouds', type=int, default=100,
+                        help='clouds of the overload run')
 
 
 # --- test data ----------------------------------------------------------------------------
@@ -237,7 +249,10 @@ def _write_extrinsics(tmp: Path) -> tuple[Path, Path]:
     return calib, field, T
 
 
-def _dds_run(kind: str, args, tmp: Path, env: dict) -> dict:
+def _dds_run(kind: str, args, tmp: Path, env: dict, *, rate: float | None = None,
+             clouds: int | None = None, linger: float = 1.5) -> dict:
+    rate = args.rate if rate is None else rate
+    clouds = args.clouds if clouds is None else clouds
     calib, field, _ = _write_extrinsics(tmp)
     out_topic = '/global/points' if kind == 'globalizer' else '/relay/points'
     result = tmp / f'{kind}_result.json'
@@ -255,8 +270,9 @@ def _dds_run(kind: str, args, tmp: Path, env: dict) -> dict:
         mid = [py, '-m', 'lsmetro_ros.nodes.relay', '--ros-args',
                '-p', f'output_topic:={out_topic}']
     me = [py, '-m', 'lsmetro_ros.bench.globalizer']
-    common = ['--points', str(args.points), '--rate', str(args.rate), '--clouds',
-              str(args.clouds), '--topic', out_topic, '--timeout', str(args.timeout)]
+    common = ['--points', str(args.points), '--rate', str(rate), '--clouds',
+              str(clouds), '--topic', out_topic, '--timeout', str(args.timeout),
+              '--linger', str(linger)]
     full_env = {**os.environ, **env}
     if env.get('LSMETRO_DDS_PROFILE') == 'none' and 'FASTDDS_DEFAULT_PROFILES_FILE' not in env:
         full_env.pop('FASTDDS_DEFAULT_PROFILES_FILE', None)
@@ -321,6 +337,39 @@ def _stats(res: dict, n_points: int, warmup: int) -> dict:
     }
 
 
+def accounting(sent: int, diagnostics: dict) -> dict:
+    """The drop accounting of a run from the globalizer's last diagnostics: every cloud
+    sent is globalized, counted dropped (any ``dropped_<reason>`` but the poses') or
+    unaccounted."""
+    num = {k: int(float(v)) for k, v in diagnostics.items()
+           if k == 'published' or k == 'dds_lost' or k.startswith('dropped_')}
+    drops = {k[len('dropped_'):]: v for k, v in num.items()
+             if k.startswith('dropped_') and not k.startswith('dropped_pose_')}
+    globalized, counted = num.get('published', 0), sum(drops.values())
+    unaccounted = sent - globalized - counted
+    return {'sent': sent, 'globalized': globalized, 'counted_drops': counted,
+            'drop_reasons': drops, 'dds_lost': num.get('dds_lost', 0),
+            'unaccounted': unaccounted,
+            'unaccounted_ratio': unaccounted / sent if sent else None}
+
+
+def _overload_run(args, env: dict, first: dict) -> dict:
+    """The globalizer at ``args.overload`` times the rate it sustained in ``first``."""
+    per_cloud_ms = float(first['transform_ms'] or 0) + float(first['publish_ms'] or 0)
+    capacity_hz = 1000.0 / per_cloud_ms if per_cloud_ms > 0 else args.rate
+    rate = args.overload * capacity_hz
+    print(f'bench globalizer: overload run, {args.overload_clouds} clouds at {rate:.1f} Hz '
+          f'({args.overload} x {capacity_hz:.1f} Hz)', file=sys.stderr)
+    with tempfile.TemporaryDirectory(prefix='lsmetro_bench_') as d:
+        # linger past 2 max_wait_s (4 s): the node counts a cloud announced on
+        # /scanner/info and never received as lost after that long
+        res = _dds_run('globalizer', args, Path(d), env, rate=rate,
+                       clouds=args.overload_clouds, linger=6.0)
+    acc = accounting(int(res['published'] or 0), res.get('diagnostics', {}))
+    return {'factor': args.overload, 'capacity_hz_estimate': capacity_hz, 'rate_hz': rate,
+            'received_by_subscriber': len(res['receive_ns']), **acc}
+
+
 def run(args) -> dict:
     n = int(args.points)
     out = {'points': n}
@@ -360,6 +409,8 @@ def run(args) -> dict:
                   f"process on ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID', '0')} were "
                   f"ignored; it shares the machine too: use a domain of your own",
                   file=sys.stderr)
+        if args.overload > 0:
+            out['overload'] = _overload_run(args, env, g)
     out.update({'core_vs_numpy': core['core_vs_numpy'], 'core_vs_memcpy': core['core_vs_memcpy'],
                 'core_ms': core['core_ms'], 'core_max_abs_diff_m': core['core_max_abs_diff_m'],
                 'core_kernel': core.get('core_kernel'), 'core_threads': core.get('core_threads'),
@@ -484,7 +535,7 @@ def _sub_main(a) -> int:
                 last = len(recv)
                 idle_end = time.monotonic() + 5.0 + 2.0 / a.rate
     finally:
-        end = time.monotonic() + 1.5     # the globalizer's last diagnostics (1 s period)
+        end = time.monotonic() + a.linger    # the globalizer's last diagnostics (1 s period)
         while time.monotonic() < end:
             ex.spin_once(timeout_sec=0.1)
         Path(a.result).write_text(json.dumps({'receive_ns': recv, 'latency_ns': lat,
@@ -509,6 +560,7 @@ if __name__ == '__main__':
     ap.add_argument('--threads', type=int, default=None)
     ap.add_argument('--timeout', type=float, default=120.0)
     ap.add_argument('--result')
+    ap.add_argument('--linger', type=float, default=1.5)
     ns = ap.parse_args()
     if ns.role == 'core':
         print(json.dumps(core_timings(ns.points, repeat=ns.repeat, uncertainty=ns.uncertainty,

@@ -29,6 +29,8 @@ REASONS = {
     # clouds
     'malformed': 'the serialised message cannot be parsed as a PointCloud2',
     'no_xyz': 'the cloud has no x, y and z fields',
+    'duplicate_field': 'two fields of one name (which one is x?)',
+    'overlapping_fields': 'two fields share bytes (e.g. x, y and z at one offset)',
     'bad_xyz_type': 'x, y or z is not a float32/float64 scalar field',
     'bad_point_step': 'point_step smaller than the fields it holds',
     'bad_row_step': 'row_step is not width * point_step',
@@ -40,6 +42,7 @@ REASONS = {
     'pose_gap': 'the bracketing poses are further apart than max_pose_gap',
     'unstable': 'the pose moved more than the stability threshold over the exposure',
     'queue_full': 'too many clouds waiting for their pose',
+    'clock_reset': 'waiting for its pose when the clock jumped back (the buffers were reset)',
     'lost': 'a scan announced on /scanner/info whose cloud never arrived (lost in transport)',
     # poses
     'pose_malformed': 'the serialised message cannot be parsed as a pose',
@@ -49,6 +52,7 @@ REASONS = {
     'pose_bad_covariance': 'the covariance is not symmetric positive semi-definite',
     'pose_duplicate_stamp': 'a pose with the same stamp was already received',
     'pose_out_of_order': 'a pose older than the newest one received',
+    'pose_future': 'a pose stamped more than max_pose_lead_s ahead of the node clock',
 }
 
 
@@ -270,7 +274,11 @@ def check_cloud(h: CloudHeader, *, frame_id: str | None = None) -> None:
         raise CloudRejected('wrong_frame', f'frame_id {h.frame_id!r}, expected {frame_id!r}')
     if h.is_bigendian:
         raise CloudRejected('big_endian')
-    names = {f.name: f for f in h.fields}
+    names = {}
+    for f in h.fields:
+        if f.name in names:
+            raise CloudRejected('duplicate_field', f'two fields named {f.name!r}')
+        names[f.name] = f
     for c in 'xyz':
         if c not in names:
             raise CloudRejected('no_xyz', f'fields {[f.name for f in h.fields]}')
@@ -285,6 +293,15 @@ def check_cloud(h: CloudHeader, *, frame_id: str | None = None) -> None:
         if f.offset + size * max(f.count, 1) > h.point_step:
             raise CloudRejected('bad_point_step', f'point_step {h.point_step} < end of field '
                                 f'{f.name!r} ({f.offset + size * f.count})')
+    spans = sorted((f.offset, f.offset + DATATYPE_SIZE[f.datatype] * max(f.count, 1), f.name)
+                   for f in h.fields)
+    end, a = -1, ''
+    for start, stop, b in spans:
+        if start < end:
+            raise CloudRejected('overlapping_fields', f'fields {a!r} and {b!r} share bytes '
+                                f'{start}..{min(end, stop) - 1}')
+        if stop > end:
+            end, a = stop, b
     if h.height > 1 and h.row_step != h.width * h.point_step:
         raise CloudRejected('bad_row_step', f'row_step {h.row_step} != width {h.width} * '
                             f'point_step {h.point_step}')

@@ -168,6 +168,8 @@ class CloudTransformer:
         """
         n = int(n_points)
         inp, out = self._views(data_in, data_out, n)
+        if n == 0:      # an empty cloud (legal in ROS): nothing to write
+            return True
         T = np.asarray(T_world_scanner, dtype=np.float64)
         M = np.ascontiguousarray(T[:3, :4])         # [R | t]
         R = M[:, :3]

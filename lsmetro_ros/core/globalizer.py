@@ -31,7 +31,7 @@ from lsmetro_ros.core.cdr import (
     pointcloud2_cdr_size,
 )
 from lsmetro_ros.core.cloud_transform import CloudTransformer
-from lsmetro_ros.core.pose_buffer import PoseBuffer, check_pose
+from lsmetro_ros.core.pose_buffer import StationPoses, check_pose
 from lsmetro_ros.core.se3 import compose_covariance
 
 # --- the composed pose ---------------------------------------------------------------------
@@ -78,6 +78,10 @@ def scanner_pose_world(ext: Extrinsics, station: str, T_station_ics, cov_station
 
 # --- the whole pipeline, shared by the node and the offline command ------------------------
 
+#: announced clouds (``/scanner/info``) waiting for their cloud, at most
+_MAX_ANNOUNCED = 4096
+
+
 @dataclass
 class GlobalizerConfig:
     """Settings of :class:`Globalizer` (SI units; times in ns)."""
@@ -94,6 +98,9 @@ class GlobalizerConfig:
     max_chi2: float = 22.46      # chi-square, 6 dof, p = 0.999
     max_pending: int = 16
     pose_history_ns: int = 10_000_000_000
+    #: a pose stamped more than this after the clock given to :meth:`Globalizer.add_pose`
+    #: is ``pose_future`` (None: no limit)
+    max_pose_lead_ns: int | None = 1_000_000_000
 
 
 @dataclass
@@ -138,13 +145,23 @@ class Globalizer:
     :attr:`counters` (``dropped_<reason>``). :meth:`expire` drops clouds that waited too
     long, :meth:`flush` all that still wait (end of a bag). ``extrinsics`` may be replaced
     between calls (:attr:`extrinsics` is read once per cloud).
+
+    Poses are kept per station (the pose's frame): a cloud is globalized with the station
+    whose poses are ready for it, and if two are, the one whose composed
+    ``T_world_scanner`` has the smaller position variance (trace). An empty cloud (width or
+    height 0) is published empty (counted ``published`` and ``empty``). A clock that jumps
+    back (:meth:`observe_clock`) or a pose stream that restarts (a pose older than the
+    newest of its station by more than ``pose_history_ns``) resets the pose buffers and the
+    waiting clouds (:meth:`reset`: counted ``resets``, the clouds ``dropped_clock_reset``,
+    ``on_reset(why)`` called), as tf2 clears its buffer on a jump back.
     """
 
-    def __init__(self, extrinsics: Extrinsics, config: GlobalizerConfig, *, emit, on_drop=None):
+    def __init__(self, extrinsics: Extrinsics, config: GlobalizerConfig, *, emit, on_drop=None,
+                 on_reset=None):
         self.extrinsics, self.cfg = extrinsics, config
-        self.emit, self.on_drop = emit, on_drop
-        self.poses = PoseBuffer(max_gap_ns=config.max_pose_gap_ns,
-                                keep_ns=config.pose_history_ns)
+        self.emit, self.on_drop, self.on_reset = emit, on_drop, on_reset
+        self.poses = StationPoses(max_gap_ns=config.max_pose_gap_ns,
+                                  keep_ns=config.pose_history_ns)
         self.pending: deque = deque()        # (t_arrival, header, raw)
         self.exposures: dict[int, int] = {}  # cloud stamp -> exposure (from /scanner/info)
         self.announced: dict[int, float] = {}   # announced cloud stamps not yet seen
@@ -152,34 +169,85 @@ class Globalizer:
         self.transformers: dict = {}
         self.buffers = OutputBuffers()
         self.last_process_s = 0.0
+        self.clock_ns: int | None = None         # the newest clock seen (observe_clock)
         self._seen: deque = deque(maxlen=64)     # stamps of the clouds received lately
+        self._last_scan_id: int | None = None
+
+    def _count(self, key: str, n: int = 1) -> None:
+        self.counters[key] = self.counters.get(key, 0) + n
 
     def drop(self, reason: str, detail: str = '') -> None:
-        key = f'dropped_{reason}'
-        self.counters[key] = self.counters.get(key, 0) + 1
+        self._count(f'dropped_{reason}')
         if self.on_drop is not None:
             self.on_drop(reason, detail)
 
-    def set_exposure(self, stamp_ns: int, exposure_ns: int, *, t_arrival: float = 0.0) -> None:
+    def cloud_drops(self) -> int:
+        """Clouds counted dropped or lost so far (every ``dropped_<reason>`` but the poses')."""
+        return sum(v for k, v in self.counters.items()
+                   if k.startswith('dropped_') and not k.startswith('dropped_pose_'))
+
+    def reset(self, why: str) -> None:
+        """Forget every pose and drop every waiting cloud (``clock_reset``): after a jump
+        back in time neither matches the new time line."""
+        self._count('resets')
+        self.poses.clear()
+        while self.pending:
+            _, h, _ = self.pending.popleft()
+            self.drop('clock_reset', f'cloud of stamp {h.stamp_ns} ns waiting when {why}')
+        if self.on_reset is not None:
+            self.on_reset(why)
+
+    def observe_clock(self, now_ns: int) -> bool:
+        """The node's clock (``/clock`` in sim time): a value before the previous one is a
+        jump back, which :meth:`reset` s the buffers. Returns True on a reset."""
+        now_ns = int(now_ns)
+        jumped = self.clock_ns is not None and now_ns < self.clock_ns
+        if jumped:
+            self.reset(f'the clock jumped back by {(self.clock_ns - now_ns) / 1e9:.3f} s '
+                       f'(to {now_ns / 1e9:.3f} s)')
+        self.clock_ns = now_ns
+        return jumped
+
+    def set_exposure(self, stamp_ns: int, exposure_ns: int, *, t_arrival: float = 0.0,
+                     scan_id=None) -> None:
         """A scan announced (``/scanner/info``): its exposure (overrides the config's), and a
-        cloud to expect: one that never arrives is counted ``lost`` (:meth:`expire`)."""
+        cloud to expect: one that never arrives is counted ``lost`` (:meth:`expire`).
+        ``scan_id`` (an int, if the announcement has one): a gap in the ids is counted
+        ``info_gaps`` (announcements lost: the clouds of those scans cannot be accounted)."""
         stamp_ns = int(stamp_ns)
+        if isinstance(scan_id, int):
+            if self._last_scan_id is not None and scan_id > self._last_scan_id + 1:
+                self._count('info_gaps', scan_id - self._last_scan_id - 1)
+            self._last_scan_id = scan_id
         self.exposures[stamp_ns] = int(exposure_ns)
-        while len(self.exposures) > 256:
+        while len(self.exposures) > _MAX_ANNOUNCED:
             self.exposures.pop(next(iter(self.exposures)))
         if stamp_ns not in self._seen:
             self.announced[stamp_ns] = t_arrival
-        while len(self.announced) > 256:
+        while len(self.announced) > _MAX_ANNOUNCED:
             self.announced.pop(next(iter(self.announced)))
-            self.drop('lost', 'more than 256 announced clouds missing')
+            self.drop('lost', f'more than {_MAX_ANNOUNCED} announced clouds missing')
 
-    def add_pose(self, stamp_ns: int, frame: str, position, q_xyzw, covariance) -> bool:
+    def add_pose(self, stamp_ns: int, frame: str, position, q_xyzw, covariance, *,
+                 now_ns: int | None = None) -> bool:
         """Validate and buffer one pose of ``ics`` in ``frame``; process waiting clouds.
-        Returns False if the pose was dropped."""
+        ``now_ns``: the node's clock, if it has one (a pose stamped more than
+        ``max_pose_lead_ns`` after it is ``pose_future``). Returns False if the pose was
+        dropped."""
         try:
             if frame not in self.extrinsics.stations:
                 raise CloudRejected('pose_unknown_frame', f'{frame!r} not in the field')
-            self.poses.add(check_pose(stamp_ns, frame, position, q_xyzw, covariance))
+            lead = self.cfg.max_pose_lead_ns
+            if now_ns is not None and lead is not None and stamp_ns - now_ns > lead:
+                raise CloudRejected('pose_future', f'stamp {stamp_ns / 1e9:.3f} s is '
+                                    f'{(stamp_ns - now_ns) / 1e9:.3f} s ahead of the clock '
+                                    f'(max_pose_lead_s {lead / 1e9:g})')
+            sample = check_pose(stamp_ns, frame, position, q_xyzw, covariance)
+            newest = self.poses.newest_ns(frame)
+            if newest is not None and sample.stamp_ns < newest - self.cfg.pose_history_ns:
+                self.reset(f'the pose stream of {frame} jumped back by '
+                           f'{(newest - sample.stamp_ns) / 1e9:.3f} s')
+            self.poses.add(sample)
         except CloudRejected as e:
             self.drop(e.reason, e.detail)
             return False
@@ -233,13 +301,14 @@ class Globalizer:
             item = self.pending.popleft()
             _, h, raw = item
             half = self._exposure_ns(h.stamp_ns) // 2
-            if len(self.poses) and h.stamp_ns - half < self.poses._samples[0].stamp_ns:
+            if self.poses.all_newer_than(h.stamp_ns - half):
                 self.drop('no_pose', f'cloud stamp {h.stamp_ns} ns before the oldest pose')
                 continue
-            if not self.poses.ready(h.stamp_ns, half):
+            stations = self.poses.ready_stations(h.stamp_ns, half)
+            if not stations:
                 keep.append(item)
                 continue
-            self._globalize(h, raw)
+            self._globalize(h, raw, stations)
         self.pending = keep
 
     def transformer(self, h: CloudHeader) -> CloudTransformer:
@@ -253,15 +322,34 @@ class Globalizer:
                 uncertainty=self.cfg.uncertainty)
         return tr
 
-    def _globalize(self, h: CloudHeader, raw) -> None:
+    def _pose_for(self, h: CloudHeader, stations: list[str], ext: Extrinsics):
+        """The lookup and composed pose of the best station of ``stations`` (the smallest
+        position variance); raises the first station's :class:`CloudRejected` if none
+        passes."""
+        cfg, best, first = self.cfg, None, None
+        for st in stations:
+            try:
+                look = self.poses[st].lookup(h.stamp_ns,
+                                             exposure_ns=self._exposure_ns(h.stamp_ns),
+                                             max_motion_m=cfg.max_motion_m,
+                                             max_motion_rad=cfg.max_motion_rad,
+                                             max_chi2=cfg.max_chi2)
+                T_ws, cov_ws = scanner_pose_world(ext, look.station, look.T, look.cov)
+            except CloudRejected as e:
+                first = first or e
+                continue
+            var = float(np.trace(cov_ws[:3, :3]))
+            if best is None or var < best[0]:
+                best = (var, look, T_ws, cov_ws)
+        if best is None:
+            raise first
+        return best[1:]
+
+    def _globalize(self, h: CloudHeader, raw, stations: list[str]) -> None:
         t0 = time.perf_counter()
         ext, cfg = self.extrinsics, self.cfg     # one consistent set per cloud
         try:
-            look = self.poses.lookup(h.stamp_ns, exposure_ns=self._exposure_ns(h.stamp_ns),
-                                     max_motion_m=cfg.max_motion_m,
-                                     max_motion_rad=cfg.max_motion_rad,
-                                     max_chi2=cfg.max_chi2)
-            T_ws, cov_ws = scanner_pose_world(ext, look.station, look.T, look.cov)
+            look, T_ws, cov_ws = self._pose_for(h, stations, ext)
         except CloudRejected as e:
             self.drop(e.reason, e.detail)
             return
@@ -280,4 +368,6 @@ class Globalizer:
             return
         self.last_process_s = time.perf_counter() - t0
         self.counters['published'] += 1
+        if n == 0:
+            self._count('empty')
         self.emit(GlobalCloud(h.stamp_ns, msg, n, T_ws, cov_ws, look.station, look.motion_m))

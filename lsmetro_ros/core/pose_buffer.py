@@ -210,3 +210,58 @@ class PoseBuffer:
                                 f'(limits {max_motion_m * 1e6:.1f} um / '
                                 f'{max_motion_rad * 1e6:.1f} urad / chi2 {max_chi2:.1f})')
         return PoseLookup(T, cov, s[0].frame, motion_m, motion_rad, chi2)
+
+
+class StationPoses:
+    """One :class:`PoseBuffer` per station frame (the pose message's ``frame_id``).
+
+    Two stations interleaved on one pose topic (two trackers measuring the same ICS) are
+    kept apart: their poses are never interpolated together, and neither makes the other
+    ``pose_out_of_order``. ``max_gap_ns`` and ``keep_ns`` apply to every station.
+    """
+
+    def __init__(self, *, max_gap_ns: int, keep_ns: int = 10_000_000_000):
+        self._max_gap_ns, self.keep_ns = int(max_gap_ns), int(keep_ns)
+        self.buffers: dict[str, PoseBuffer] = {}
+
+    @property
+    def max_gap_ns(self) -> int:
+        return self._max_gap_ns
+
+    @max_gap_ns.setter
+    def max_gap_ns(self, value: int) -> None:
+        self._max_gap_ns = int(value)
+        for b in self.buffers.values():
+            b.max_gap_ns = self._max_gap_ns
+
+    def __len__(self) -> int:
+        return sum(len(b) for b in self.buffers.values())
+
+    def __getitem__(self, station: str) -> PoseBuffer:
+        return self.buffers[station]
+
+    def newest_ns(self, station: str) -> int | None:
+        """Stamp of the newest pose of ``station`` (None before its first)."""
+        b = self.buffers.get(station)
+        return None if b is None else b.newest_ns
+
+    def clear(self) -> None:
+        self.buffers.clear()
+
+    def add(self, sample: PoseSample) -> None:
+        """Append ``sample`` to its station's buffer (:meth:`PoseBuffer.add`)."""
+        b = self.buffers.get(sample.frame)
+        if b is None:
+            b = self.buffers[sample.frame] = PoseBuffer(max_gap_ns=self._max_gap_ns,
+                                                        keep_ns=self.keep_ns)
+        b.add(sample)
+
+    def ready_stations(self, stamp_ns: int, half_window_ns: int = 0) -> list[str]:
+        """The stations with a pose at or after ``stamp_ns + half_window_ns``, sorted."""
+        return sorted(k for k, b in self.buffers.items() if b.ready(stamp_ns, half_window_ns))
+
+    def all_newer_than(self, t_ns: int) -> bool:
+        """True if there are poses and every station's oldest pose is after ``t_ns`` (a
+        cloud whose window starts at ``t_ns`` can never be bracketed)."""
+        return bool(self.buffers) and all(b._samples and b._samples[0].stamp_ns > t_ns
+                                          for b in self.buffers.values())

@@ -22,9 +22,12 @@ import os
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 import struct
 import time
+from collections import deque
 from pathlib import Path
 
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 
 from lsmetro_ros.core import _affine_jit
@@ -62,8 +65,19 @@ DEFAULTS = {
     'reload_check_period_s': 1.0,
     'depth': 10,
     'compute_threads': _affine_jit.DEFAULT_THREADS,
+    'max_pose_lead_s': 1.0,
+    'health_window_s': 10.0,
+    'drop_warn_ratio': 0.01,
+    'drop_error_ratio': 0.2,
+    'clock_timeout_s': 2.0,
 }
+#: ranges of the health and clock parameters: (low, high, low is excluded)
+_RANGES = {'max_pose_lead_s': (0.0, 3600.0, False), 'health_window_s': (0.0, 3600.0, True),
+           'drop_warn_ratio': (0.0, 1.0, False), 'drop_error_ratio': (0.0, 1.0, False),
+           'clock_timeout_s': (0.0, 600.0, True)}
 _PRECISION = {'float64': 'f8', 'float32': 'f4'}
+#: keep-last depth of the /scanner/info subscription
+INFO_DEPTH = 10000
 
 
 DDS_PROFILE = 'lsmetro_fastdds.xml'
@@ -148,15 +162,20 @@ class GlobalizerNode(Node):
         from sensor_msgs.msg import PointCloud2
         from std_msgs.msg import String
 
-        C.use_sim_time_by_default(self)
+        self._sim_time = C.use_sim_time_by_default(self)
         p = self.p = C.declare_params(self, DEFAULTS)
         for k, v in p.items():
             self._check_param(k, v)
         ext = load_extrinsics(p['calibration_file'], p['field_file'])  # refuses to start
         self._file_keys = {k: _file_key(v) for k, v in ext.sources.items()}
-        self.core = G.Globalizer(ext, self._config(), emit=self._emit, on_drop=self._on_drop)
+        self.core = G.Globalizer(ext, self._config(), emit=self._emit, on_drop=self._on_drop,
+                                 on_reset=self._on_reset)
         self.diag = C.Diagnostics(self, 'globalizer')
         self.diag.counters = self.core.counters     # the core's counters, published as is
+        self._t_start = time.monotonic()
+        self._last_clock_wall: float | None = None   # wall time of the last /clock
+        self._health_samples: deque = deque()      # (wall s, published, cloud drops)
+        self._reload_problem = ''
         self._last_log = 0.0
         self._unlogged: dict[str, int] = {}
         self._timing = bool(os.environ.get('LSMETRO_GLOBALIZER_TIMING'))
@@ -165,17 +184,29 @@ class GlobalizerNode(Node):
         self.pub = self.create_publisher(PointCloud2, p['output_topic'], C.qos_subscriber(depth))
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, p['pose_output_topic'],
                                               C.qos_subscriber(depth))
+        events = SubscriptionEventCallbacks(message_lost=self._on_message_lost)
         take_in_place(self.create_subscription(PointCloud2, p['cloud_topic'], self._on_cloud,
-                                               C.qos_subscriber(depth), raw=True))
+                                               C.qos_subscriber(depth), raw=True,
+                                               event_callbacks=events))
         self.create_subscription(PoseWithCovarianceStamped, p['pose_topic'], self._on_pose,
                                  C.qos_subscriber(1000), raw=True)
-        self.create_subscription(String, p['info_topic'], self._on_info, C.qos_subscriber(100))
+        # the announcements are how lost clouds are counted: a queue deep enough that no
+        # overload overwrites them (a few hundred bytes each; 100 lost a third at 5x)
+        self.create_subscription(String, p['info_topic'], self._on_info,
+                                 C.qos_subscriber(INFO_DEPTH))
+        if self._sim_time:     # the clock's arrival (health) and its jumps back (reset)
+            from rosgraph_msgs.msg import Clock as ClockMsg
+
+            self.create_subscription(ClockMsg, '/clock', self._on_clock, C.qos_clock(10))
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.create_timer(0.05, self._expire)
-        self.create_timer(float(p['diagnostics_period_s']), self._publish_diagnostics)
+        # expiry, diagnostics and file checks on the wall clock: in sim time without /clock
+        # the node's own timers would never fire (clouds waiting forever, no diagnostics)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.05, self._expire, clock=wall)
+        self.create_timer(float(p['diagnostics_period_s']), self._publish_diagnostics,
+                          clock=wall)
         if p['reload_check_period_s'] > 0:
-            self.create_timer(float(p['reload_check_period_s']), self._check_files)
-        self.diag.set(C.Diagnostics.OK, 'running')
+            self.create_timer(float(p['reload_check_period_s']), self._check_files, clock=wall)
         if p['compute_threads'] < 0:
             raise LsmetroError(f"compute_threads: expected >= 0, got {p['compute_threads']}")
         _affine_jit.set_threads(p['compute_threads'])
@@ -205,7 +236,8 @@ class GlobalizerNode(Node):
             max_motion_rad=float(p['stability_rotation_rad']),
             max_chi2=float(p['stability_chi2']) if p['stability_chi2'] > 0 else float('inf'),
             max_pending=int(p['max_pending']),
-            pose_history_ns=int(float(p['pose_history_s']) * 1e9))
+            pose_history_ns=int(float(p['pose_history_s']) * 1e9),
+            max_pose_lead_ns=int(float(p['max_pose_lead_s']) * 1e9))
 
     @staticmethod
     def _check_param(name, value) -> None:
@@ -215,6 +247,11 @@ class GlobalizerNode(Node):
         if name == 'uncertainty' and value not in ('none', 'sigma', 'covariance'):
             raise LsmetroError(f"uncertainty: expected 'none', 'sigma' or 'covariance', got "
                                f"{value!r}")
+        if name in _RANGES:
+            lo, hi, open_lo = _RANGES[name]
+            if not (lo < value <= hi if open_lo else lo <= value <= hi):
+                raise LsmetroError(f"{name}: expected a value in {'(' if open_lo else '['}"
+                                   f"{lo:g}, {hi:g}], got {value!r}")
 
     # --- drops and outputs ----------------------------------------------------------------
 
@@ -228,6 +265,17 @@ class GlobalizerNode(Node):
                                       f'{detail or G.REASONS.get(reason, "")}')
             self._unlogged.clear()
             self._last_log = now
+
+    def _on_reset(self, why: str) -> None:
+        self.get_logger().warning(f'{why}: pose buffer and waiting clouds reset')
+
+    def _on_message_lost(self, info) -> None:
+        """Clouds the RMW reports lost before they reached this node's queue (the QoS
+        message-lost event). Counted ``dds_lost``; where ``/scanner/info`` announces the
+        scans their announcements count the same clouds as ``lost``, so then this is
+        diagnostic only (``dds_lost`` is not a ``dropped_`` counter)."""
+        self.core.counters['dds_lost'] = self.core.counters.get('dds_lost', 0) + \
+            int(info.total_count_change)
 
     def _emit(self, out: G.GlobalCloud) -> None:
         t1 = time.perf_counter()
@@ -259,9 +307,19 @@ class GlobalizerNode(Node):
         try:
             info = json.loads(msg.data)
             self.core.set_exposure(int(info['stamp_ns']), int(info['exposure_ns']),
-                                   t_arrival=time.monotonic())
+                                   t_arrival=time.monotonic(), scan_id=info.get('scan_id'))
         except (ValueError, KeyError, TypeError):
             return
+
+    def _on_clock(self, msg) -> None:
+        self._last_clock_wall = time.monotonic()
+        self.core.observe_clock(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+
+    def _now_ns(self) -> int | None:
+        """The node's clock for the pose-lead check; None in sim time before any /clock."""
+        if self._sim_time:
+            return self.core.clock_ns
+        return self.get_clock().now().nanoseconds
 
     def _on_pose(self, raw: bytes) -> None:
         try:
@@ -269,7 +327,7 @@ class GlobalizerNode(Node):
         except G.CloudRejected as e:
             self.core.drop(e.reason, e.detail)
             return
-        self.core.add_pose(stamp_ns, frame, position, q_xyzw, cov)
+        self.core.add_pose(stamp_ns, frame, position, q_xyzw, cov, now_ns=self._now_ns())
 
     def _on_cloud(self, raw) -> None:       # bytes, or a memoryview (in-place take)
         if self._timing:   # wall clock - stamp: meaningful for live wall-clock stamps only
@@ -325,15 +383,49 @@ class GlobalizerNode(Node):
             self._file_keys = keys     # report once per change, keep the old extrinsics
             c = self.core.counters
             c['reload_failed'] = c.get('reload_failed', 0) + 1
-            self.diag.set(C.Diagnostics.WARN, f'reload failed, previous extrinsics kept: {e}')
-            self.get_logger().error(f'reload failed, previous extrinsics kept: {e}')
+            self._reload_problem = f'reload failed, previous extrinsics kept: {e}'
+            self.get_logger().error(self._reload_problem)
             return
-        self.diag.set(C.Diagnostics.OK, 'running')
+        self._reload_problem = ''
         self._swap(ext, 'file replaced')
+
+    def health(self, now: float) -> tuple[int, str]:
+        """Level and message of the status at wall time ``now`` (monotonic s).
+
+        WARN when, in sim time, no ``/clock`` arrived for ``clock_timeout_s``; WARN / ERROR
+        when the clouds dropped or lost over the last ``health_window_s`` are more than
+        ``drop_warn_ratio`` / ``drop_error_ratio`` of the clouds received or lost in it;
+        WARN while a reload failed.
+        """
+        p, core = self.p, self.core
+        level, why = C.Diagnostics.OK, []
+        if self._sim_time:
+            last = self._t_start if self._last_clock_wall is None else self._last_clock_wall
+            if now - last > p['clock_timeout_s']:
+                level = C.Diagnostics.WARN
+                why.append('no /clock ' + ('yet' if self._last_clock_wall is None else
+                                           f'for {now - last:.1f} s') + ' (use_sim_time)')
+        s = self._health_samples
+        s.append((now, core.counters['published'], core.cloud_drops()))
+        while len(s) > 2 and now - s[1][0] >= p['health_window_s']:
+            s.popleft()
+        published, dropped = s[-1][1] - s[0][1], s[-1][2] - s[0][2]
+        ratio = dropped / (published + dropped) if published + dropped else 0.0
+        self.diag.values['drop_ratio'] = round(ratio, 4)
+        if ratio > p['drop_error_ratio'] or ratio > p['drop_warn_ratio']:
+            level = max(level, C.Diagnostics.ERROR if ratio > p['drop_error_ratio']
+                        else C.Diagnostics.WARN)
+            why.append(f'{dropped} of {published + dropped} clouds dropped over the last '
+                       f'{now - s[0][0]:.0f} s ({100 * ratio:.1f} %)')
+        if self._reload_problem:
+            level = max(level, C.Diagnostics.WARN)
+            why.append(self._reload_problem)
+        return level, '; '.join(why) or 'running'
 
     def _publish_diagnostics(self) -> None:
         self.diag.values['pending'] = len(self.core.pending)
         self.diag.values['poses_buffered'] = len(self.core.poses)
+        self.diag.set(*self.health(time.monotonic()))
         self.diag.publish()
 
 
