@@ -8,26 +8,32 @@ Small and stable on purpose; every node imports it::
         def __init__(self, **kw):
             super().__init__('my_node', **kw)
             C.use_sim_time_by_default(self)
-            p = C.declare_params(self, {'rate_hz': 10.0, 'frame_id': 'world'})
+            p = C.declare_params(self, {
+                'rate_hz': C.Param(10.0, 'publication rate (Hz)', '(0, 1000]'),
+                'frame_id': C.Param('world', 'frame of the output', read_only=True)})
             self.pub = self.create_publisher(PointCloud2, '/x', C.qos_measurements())
             self.diag = C.Diagnostics(self, 'my_node')
 
-    def main(args=None):
-        rclpy.init(args=args)
-        node = None
-        try:
-            node = MyNode()
-            C.spin_until_shutdown(node)
-        finally:
-            if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown()
+    def main(args=None) -> int:
+        return C.run_node(MyNode, args)     # the exit code: 1 after one error: line
+
+    if __name__ == '__main__':
+        raise SystemExit(main())
 """
 from __future__ import annotations
 
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import rclpy
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -83,22 +89,148 @@ def use_sim_time_by_default(node: Node) -> bool:
     return bool(node.get_parameter('use_sim_time').value)
 
 
-def declare_params(node: Node, defaults: dict[str, Any]) -> dict[str, Any]:
-    """Declare every parameter with its default (type from the default) and return the values.
+@dataclass(frozen=True)
+class Param:
+    """What a parameter means: its default (which gives its ROS type), a description, and
+    what values it takes.
 
-    A list default must be non-empty (ROS infers the array type from it); use
-    :class:`rclpy.Parameter.Type` values for empty arrays:
-    ``{'topics': Parameter.Type.STRING_ARRAY}``.
+    ``range``: the bounds of a number in interval notation, ``'[0, 3600]'`` or
+    ``'(0, 600]'`` (a round bracket excludes its bound).  ``choices``: the allowed values
+    of a string.  ``check``: ``(predicate, 'what it asks')`` for anything else.
+    ``read_only``: the node reads it once, at start; a change while it runs is refused.
     """
+
+    default: Any
+    description: str = ''
+    range: str = ''
+    read_only: bool = False
+    choices: tuple = ()
+    check: tuple[Callable[[Any], bool], str] | None = None
+
+    @property
+    def bounds(self) -> tuple[float, float, bool, bool] | None:
+        """``(low, high, low_open, high_open)`` of :attr:`range`, or None."""
+        if not self.range:
+            return None
+        m = _INTERVAL.fullmatch(self.range.strip())
+        if m is None:
+            raise ValueError(f'range {self.range!r}: expected "[lo, hi]" or "(lo, hi]"')
+        cast = int if isinstance(self.default, int) and not isinstance(self.default, bool) \
+            else float
+        return cast(m[2]), cast(m[3]), m[1] == '(', m[4] == ')'
+
+    def constraints(self) -> str:
+        """The constraints a range descriptor cannot express, as text (empty if none)."""
+        out = []
+        b = self.bounds
+        if b is not None and isinstance(b[0], float) and (b[2] or b[3]):
+            out.append(f'in {self.range}')
+        if self.choices:
+            out.append('one of ' + ', '.join(repr(c) for c in self.choices))
+        if self.check is not None:
+            out.append(self.check[1])
+        return '; '.join(out)
+
+    def descriptor(self) -> ParameterDescriptor:
+        """The ROS ``ParameterDescriptor`` (range, read-only, description, constraints)."""
+        d = ParameterDescriptor(description=self.description, read_only=self.read_only,
+                                additional_constraints=self.constraints())
+        b = self.bounds
+        if b is not None:
+            lo, hi, lo_open, hi_open = b
+            if isinstance(lo, int):     # an open integer bound is the next integer
+                d.integer_range = [IntegerRange(from_value=lo + lo_open,
+                                                to_value=hi - hi_open, step=1)]
+            else:
+                d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi,
+                                                             step=0.0)]
+        return d
+
+    def problem(self, value) -> str | None:
+        """Why ``value`` is not valid (None when it is): what rclpy's range cannot say."""
+        b = self.bounds
+        if b is not None and isinstance(b[0], float):
+            lo, hi, lo_open, hi_open = b
+            if not (lo < value if lo_open else lo <= value) or \
+                    not (value < hi if hi_open else value <= hi):
+                return f'{_type_name(self.default)} in {self.range}'
+        if self.choices and value not in self.choices:
+            return 'one of ' + ', '.join(repr(c) for c in self.choices)
+        if self.check is not None and not self.check[0](value):
+            return self.check[1]
+        return None
+
+
+_INTERVAL = re.compile(r'([\[(])\s*([-+0-9.eE]+)\s*,\s*([-+0-9.eE]+)\s*([\])])')
+
+
+def declare_params(node: Node, specs: dict[str, Param | Any], *,
+                   apply: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Declare every parameter of ``specs`` with its descriptor and return their values.
+
+    The returned dict stays current: a change at run time is checked (type, range, choices,
+    read-only), handed to ``apply(changes)`` (which may refuse it by raising
+    :class:`~lsmetro_ros.errors.LsmetroError`: the set is then unsuccessful, with the error
+    as its reason) and only then written into the dict; so a parameter the node reads from
+    the dict when it uses it changes live, and one it reads once at start must be
+    ``read_only``.  A value set at start (command line, params file) that is not valid
+    raises :class:`~lsmetro_ros.errors.InputError` naming the parameter.
+
+    A plain value instead of a :class:`Param` is declared without a description (the
+    parameter test of the suite then fails).  An empty list needs a type:
+    ``Param(Parameter.Type.STRING_ARRAY, ...)`` (ROS infers array types from an element).
+    """
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+
+    from lsmetro_ros.errors import InputError
+
+    specs = {k: v if isinstance(v, Param) else Param(v) for k, v in specs.items()}
     out = {}
-    for name, default in defaults.items():
-        node.declare_parameter(name, default)
+    for name, spec in specs.items():
         try:
+            node.declare_parameter(name, spec.default, spec.descriptor())
             value = node.get_parameter(name).value
         except ParameterUninitializedException:   # a typed default, not set: empty
             value = None
-        out[name] = [] if value is None and isinstance(default, Parameter.Type) else value
+        except (InvalidParameterTypeException, InvalidParameterValueException):
+            # only a value given at start can fail (the defaults are valid: a test checks)
+            got = node._parameter_overrides[name].value
+            expected = _type_name(spec.default) + (f' in {spec.range}' if spec.range else '')
+            raise InputError(f'parameter {name}', expected, repr(got)) from None
+        if value is not None and (why := spec.problem(value)) is not None:
+            raise InputError(f'parameter {name}', why, repr(value))
+        out[name] = [] if value is None and isinstance(spec.default, Parameter.Type) else value
+
+    def on_set(params) -> SetParametersResult:
+        from lsmetro_ros.errors import LsmetroError
+
+        changes = {}
+        for p in params:
+            if p.name in specs:
+                why = specs[p.name].problem(p.value)
+                if why is not None:
+                    return SetParametersResult(
+                        successful=False,
+                        reason=f'parameter {p.name}: expected {why}, got {p.value!r}')
+                changes[p.name] = p.value
+        if changes and apply is not None:
+            try:
+                apply(changes)
+            except LsmetroError as e:
+                return SetParametersResult(successful=False, reason=str(e))
+        out.update(changes)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
     return out
+
+
+def _type_name(default) -> str:
+    t = default if isinstance(default, Parameter.Type) \
+        else Parameter.Type.from_parameter_value(default)
+    T = Parameter.Type
+    return {T.BOOL: 'a bool', T.INTEGER: 'an integer', T.DOUBLE: 'a float',
+            T.STRING: 'a string'}.get(t, 'a ' + t.name.lower().replace('_', ' '))
 
 
 class Diagnostics:
@@ -161,6 +293,20 @@ def spin_until_shutdown(node: Node, executor=None) -> None:
 
 _CELLS: dict = {}
 
+#: the parameters of every simulated instrument (:class:`SimInstrumentNode`)
+SIM_INSTRUMENT_PARAMS = {
+    'scenario': Param('rlshs-field', 'built-in scenario name (config/scenarios/) or path of a '
+                      'scenario YAML', read_only=True),
+    'seed': Param(0, 'simulation seed: the same seed gives the same measured values',
+                  '[0, 4294967295]', read_only=True),
+    'end_time': Param(0.0, 'publish only the events up to this sim time (s); 0 = the whole '
+                      'plan', '[0, 1e9]', read_only=True),
+    'depth': Param(MEASUREMENT_DEPTH, 'publisher queue depth (reliable, transient-local)',
+                   '[1, 1000000]', read_only=True),
+    'diagnostics_period': Param(1.0, 'period of the /diagnostics status (sim s); 0 = none',
+                                '[0, 3600]', read_only=True),
+}
+
 
 def sim_cell(scenario: str, seed: int, **cell_options):
     """The seeded ``sim.cell.Cell`` of ``scenario`` (built once per process and options and
@@ -181,17 +327,20 @@ class SimInstrumentNode(Node):
 
     Each event ``(t_ns, topic, payload)`` is published once ``/clock`` reaches ``t_ns``, with
     ``header.stamp = t_ns``; the same seed gives the same messages whatever DDS timing does.
-    Common parameters: ``scenario`` (str), ``seed`` (int), ``end_time`` (float s, 0 = whole
-    plan: later events are not published), ``depth`` (int, queue depth),
-    ``diagnostics_period`` (float, sim s).  Subclasses set ``instrument`` (the node's name
-    for diagnostics), ``cell_instruments`` (the ``cell.events(instrument=...)`` names it
+    Parameters: :data:`SIM_INSTRUMENT_PARAMS`.  Subclasses set ``instrument`` (the node's
+    name for diagnostics), ``cell_instruments`` (the ``cell.events(instrument=...)`` names it
     publishes) and may add parameters (``extra_params``), options of the Cell
     (:meth:`cell_options`) and override :meth:`transform` (e.g. decimation).
     """
 
     instrument = ''
     cell_instruments: tuple[str, ...] = ()
-    extra_params: dict[str, Any] = {}
+    extra_params: dict[str, Param] = {}
+
+    @classmethod
+    def param_specs(cls) -> dict[str, Param]:
+        """The parameters of this instrument node."""
+        return {**SIM_INSTRUMENT_PARAMS, **cls.extra_params}
 
     def cell_options(self) -> dict[str, Any]:
         """Keyword options of ``Cell(...)`` taken from this node's parameters."""
@@ -209,9 +358,7 @@ class SimInstrumentNode(Node):
 
         self._M = M
         use_sim_time_by_default(self)
-        self.params = declare_params(self, {
-            'scenario': 'rlshs-field', 'seed': 0, 'end_time': 0.0, 'depth': MEASUREMENT_DEPTH,
-            'diagnostics_period': 1.0, **self.extra_params})
+        self.params = declare_params(self, self.param_specs())
         self.cell = cell if cell is not None else sim_cell(
             self.params['scenario'], self.params['seed'], **self.cell_options())
         end_ns = int(round(self.params['end_time'] * 1e9)) if self.params['end_time'] > 0 \
@@ -288,7 +435,10 @@ def run_node(node_cls, args=None) -> int:
 
     from lsmetro_ros.errors import LsmetroError
 
-    name = node_cls.__module__.rsplit('.', 1)[-1]
+    module = node_cls.__module__
+    if module == '__main__':       # python -m lsmetro_ros.nodes.<name>
+        module = getattr(sys.modules['__main__'].__spec__, 'name', module)
+    name = module.rsplit('.', 1)[-1]
     rclpy.init(args=args)
     node = executor = None
     code = 0

@@ -17,7 +17,12 @@ bytes-like; under another executor they get ``bytes``).
 
 If that is not possible (another platform, a library not found, an rcl error) both fall
 back to rclpy's path, so the result is the same message either way; :func:`fast_path` says
-which one is in use.
+which one is in use.  The ctypes path relies on what no API promises (the layout of two
+rcutils structs, copied below; rclpy's private ``rclpy.impl`` and ``handle.pointer``), so
+it is used only on the rclpy, rcl and rcutils versions it was tested with
+(:data:`TESTED_VERSIONS`); on any other the nodes take rclpy's path, saying so in one log
+line.  ``LSMETRO_FAST_PUBLISH=0`` turns the fast path off, ``=force`` uses it on untested
+versions too.
 """
 from __future__ import annotations
 
@@ -27,6 +32,48 @@ import os
 import numpy as np
 
 _STATE: dict = {'tried': False, 'lib': None, 'alloc': None, 'error': ''}
+
+#: the versions the ctypes path was tested with: the ROS 2 Kilted wheels (ros-rclpy 9.1.2)
+TESTED_VERSIONS = {'rclpy': ('9.1.2',), 'rcl': ('10.1.3',), 'rcutils': ('6.9.8',)}
+
+
+def installed_versions() -> dict[str, str | None]:
+    """The versions of rclpy, rcl and rcutils in use (None where none is found): from the
+    wheels' metadata (``ros-<name>``, ``<name>``), else the ``package.xml`` of a sourced
+    ROS install (``AMENT_PREFIX_PATH``)."""
+    import importlib.metadata
+    import re
+
+    out: dict[str, str | None] = {}
+    for name in TESTED_VERSIONS:
+        out[name] = None
+        for dist in (f'ros-{name}', name):
+            try:
+                out[name] = importlib.metadata.version(dist)
+                break
+            except importlib.metadata.PackageNotFoundError:
+                continue
+        for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+            if out[name] is not None or not prefix:
+                break
+            try:
+                with open(os.path.join(prefix, 'share', name, 'package.xml')) as f:
+                    m = re.search(r'<version>\s*([^<\s]+)\s*</version>', f.read())
+            except OSError:
+                continue
+            out[name] = m[1] if m else None
+    return out
+
+
+def _untested() -> str:
+    """Why the installed versions are not the tested ones ('' when they are)."""
+    got = installed_versions()
+    bad = [f'{k} {got[k] or "(version unknown)"}' for k, ok in TESTED_VERSIONS.items()
+           if got[k] not in ok]
+    if not bad:
+        return ''
+    return ('untested ' + ', '.join(bad) + ' (tested with ' +
+            ', '.join(f'{k} {"/".join(v)}' for k, v in TESTED_VERSIONS.items()) + ')')
 
 
 class _Allocator(ctypes.Structure):
@@ -58,8 +105,18 @@ def _loaded_library(stem: str) -> str:
 
 def _load() -> None:
     _STATE['tried'] = True
-    if os.environ.get('LSMETRO_FAST_PUBLISH', '1') == '0':
+    choice = os.environ.get('LSMETRO_FAST_PUBLISH', '1')
+    if choice == '0':
         _STATE['error'] = 'LSMETRO_FAST_PUBLISH=0'
+        return
+    why = '' if choice == 'force' else _untested()
+    if why:
+        _STATE['error'] = why
+        import rclpy.logging
+
+        rclpy.logging.get_logger('lsmetro_ros').warning(
+            f"serialised fast path off: {why}; using rclpy's own publish and take "
+            '(LSMETRO_FAST_PUBLISH=force uses it anyway)')
         return
     try:
         import rclpy.impl.implementation_singleton  # noqa: F401 - loads librcl first

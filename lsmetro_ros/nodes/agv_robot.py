@@ -28,7 +28,8 @@ class AgvRobotNode(C.SimInstrumentNode):
 
     instrument = 'agv_robot'
     cell_instruments = ('agv_robot', 'truth')
-    extra_params = {'publish_truth': True}
+    extra_params = {'publish_truth': C.Param(True, 'publish the /sim/truth/... events (the '
+                                             'ground truth of the plan)', read_only=True)}
 
     def __init__(self, *, cell=None, **kwargs):
         super().__init__('agv_robot', cell=cell, **kwargs)
@@ -42,4 +43,4 @@ def main(args=None) -> int:
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

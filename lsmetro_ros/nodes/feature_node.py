@@ -32,21 +32,26 @@ from lsmetro_ros.core.feature_map import FeatureMap, common_pose_covariance, fit
 from lsmetro_ros.errors import LsmetroError
 from lsmetro_ros.nodes import _common as C
 
-DEFAULTS = {
-    'cloud_topic': '/global/points',
-    'pose_topic': '/global/scanner_pose',
-    'sphere_radius_m': 0.00635,
-    'detect_holes': True,
-    'hole_radius_max_m': 0.0135,
-    'scanner_sigma_m': 0.0,
-    'gate_m': 0.002,
-    'calibration_file': '',
-    'field_file': '',
-    'station': '',
-    'world_frame': 'world',
-    'marker_scale': 50.0,
+PARAMS = {
+    'cloud_topic': C.Param('/global/points', 'the world-frame clouds', read_only=True),
+    'pose_topic': C.Param('/global/scanner_pose', 'T_world_scanner of each cloud (same stamp)',
+                          read_only=True),
+    'sphere_radius_m': C.Param(0.00635, 'nominal sphere radius (m); 0 = no spheres', '[0, 1]'),
+    'detect_holes': C.Param(True, 'fit a hole centre in a plane patch when no sphere is '
+                            'found'),
+    'hole_radius_max_m': C.Param(0.0135, 'larger holes are refused (m)', '(0, 1]'),
+    'scanner_sigma_m': C.Param(0.0, 'per-point noise of the fits (m); 0 = a posteriori',
+                               '[0, 1]'),
+    'gate_m': C.Param(0.002, 'association distance between looks at one feature (m)',
+                      '(0, 1]', read_only=True),
+    'calibration_file': C.Param('', 'with field_file: keep the shared calibration part of '
+                                'the covariance apart', read_only=True),
+    'field_file': C.Param('', 'the field of the pose stream', read_only=True),
+    'station': C.Param('', 'field station of the pose stream; empty = the first',
+                       read_only=True),
+    'world_frame': C.Param('world', 'frame of the published features', read_only=True),
+    'marker_scale': C.Param(50.0, 'ellipsoid magnification in /features/markers', '(0, 1e6]'),
 }
-
 
 
 class FeatureNode(Node):
@@ -59,7 +64,7 @@ class FeatureNode(Node):
         from visualization_msgs.msg import MarkerArray
 
         C.use_sim_time_by_default(self)
-        self.p = C.declare_params(self, DEFAULTS)
+        self.p = C.declare_params(self, PARAMS)
         self.map = FeatureMap(gate_m=float(self.p['gate_m']))
         self.calib = self.station = None
         self._load_extrinsics()
@@ -189,4 +194,4 @@ def main(args=None) -> int:
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

@@ -35,25 +35,42 @@ from lsmetro_ros.core.se3 import q_xyzw_from_R
 from lsmetro_ros.errors import LsmetroError
 from lsmetro_ros.nodes import _common as C
 
-DEFAULTS = {
-    'bag': '',
-    'field_file': 'field.yaml',
-    'report_file': '',
-    'method': 'lsmetro',
-    'datum': 'station1',
-    'bar_mode': 'observation',
-    'robust': '',
-    'snooping': True,
-    'bars_file': '',
-    'scenario': '',
-    'use_truth': True,
-    'world_frame': 'world',
-    'measurements_topic': '/tracker/measurements',
-    'expected_measurements': 0,
-    'idle_timeout_s': 30.0,
-    'marker_scale': 50.0,
-}
+#: core.fieldbuild's METHODS and DATUMS (a test keeps them equal)
+METHODS = ('lsmetro', 'rlshs', 'single-constraint', 'best-fit')
+DATUMS = ('station1', 'free')
 
+PARAMS = {
+    'bag': C.Param('', 'build from this bag once; empty = from the live survey topic',
+                   read_only=True),
+    'field_file': C.Param('field.yaml', 'field file written (atomically, with provenance)',
+                          read_only=True),
+    'report_file': C.Param('', 'report JSON written beside the field; empty = none',
+                           read_only=True),
+    'method': C.Param('lsmetro', 'network adjustment method', read_only=True,
+                      choices=METHODS),
+    'datum': C.Param('station1', 'datum: station1 fixed, or free (inner constraints, minimum '
+                     'trace)', read_only=True, choices=DATUMS),
+    'bar_mode': C.Param('observation', 'scale bars as observations or as constraints',
+                        read_only=True, choices=('observation', 'constraint')),
+    'robust': C.Param('', "robust weights: '' (none) or huber", read_only=True,
+                      choices=('', 'huber')),
+    'snooping': C.Param(True, 'Baarda data snooping', read_only=True),
+    'bars_file': C.Param('', 'bar certificates; empty = certificates.yaml beside the bag',
+                         read_only=True),
+    'scenario': C.Param('', "a built-in scenario whose published certificates to use",
+                        read_only=True),
+    'use_truth': C.Param(True, 'compare with truth.yaml beside a simulated bag',
+                         read_only=True),
+    'world_frame': C.Param('world', 'frame of the published field', read_only=True),
+    'measurements_topic': C.Param('/tracker/measurements', 'live: the survey topic',
+                                  read_only=True),
+    'expected_measurements': C.Param(0, 'live: build when this many GCP rows arrived; 0 = '
+                                     'when the survey is idle', '[0, 1000000000]'),
+    'idle_timeout_s': C.Param(30.0, 'live: build after no GCP row came for this long (node '
+                              'clock, s)', '(0, 1e6]'),
+    'marker_scale': C.Param(50.0, 'ellipsoid magnification in /field/markers', '(0, 1e6]',
+                            read_only=True),
+}
 
 
 class FieldBuilder(Node):
@@ -65,7 +82,7 @@ class FieldBuilder(Node):
         from sensor_msgs.msg import PointCloud2
         from visualization_msgs.msg import MarkerArray
 
-        self.p = C.declare_params(self, DEFAULTS)
+        self.p = C.declare_params(self, PARAMS)
         if not self.p['bag']:
             # live: the survey's clock (sim time in the simulated cell); from a bag the
             # build runs on the wall clock (nothing publishes /clock)
@@ -244,4 +261,4 @@ def main(args=None) -> int:
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

@@ -24,7 +24,6 @@ import struct
 import time
 from pathlib import Path
 
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
 from lsmetro_ros.core import _affine_jit
@@ -36,32 +35,61 @@ from lsmetro_ros.nodes._serialized import (
     take_in_place,
 )
 
-DEFAULTS = {
-    'calibration_file': '',
-    'field_file': '',
-    'cloud_topic': '/scanner/points',
-    'pose_topic': '/tracker/ics_pose',
-    'output_topic': '/global/points',
-    'pose_output_topic': '/global/scanner_pose',
-    'info_topic': '/scanner/info',
-    'scanner_frame': 'scanner',
-    'world_frame': 'world',
-    'output_precision': 'float64',
-    'uncertainty': 'none',
-    'scanner_sigma_m': 0.0,
-    'max_pose_gap_s': 3.0,
-    'exposure_s': 0.0,
-    'stability_translation_m': 200e-6,
-    'stability_rotation_rad': 2e-3,
-    'stability_chi2': 22.46,
-    'max_wait_s': 2.0,
-    'max_pending': 16,
-    'pose_history_s': 10.0,
-    'publish_scanner_pose': True,
-    'diagnostics_period_s': 1.0,
-    'reload_check_period_s': 1.0,
-    'depth': 10,
-    'compute_threads': _affine_jit.DEFAULT_THREADS,
+_P = C.Param
+PARAMS = {
+    'calibration_file': _P('', 'T_ics_scanner (lsmetro calibrate), required; a change '
+                           'reloads it'),
+    'field_file': _P('', 'T_world_station of each station (lsmetro field build), required; '
+                     'a change reloads it'),
+    'cloud_topic': _P('/scanner/points', 'input clouds (scanner frame)', read_only=True),
+    'pose_topic': _P('/tracker/ics_pose', 'pose stream of ics (/igps/sensor_pose for the '
+                     'iGPS)', read_only=True),
+    'output_topic': _P('/global/points', 'world-frame clouds', read_only=True),
+    'pose_output_topic': _P('/global/scanner_pose', 'T_world_scanner of each output cloud',
+                            read_only=True),
+    'info_topic': _P('/scanner/info', 'scan info (exposure per scan)', read_only=True),
+    'scanner_frame': _P('scanner', 'frame_id the input clouds must have'),
+    'world_frame': _P('world', 'frame_id of the outputs'),
+    'output_precision': _P('float64', 'type of the output x y z', choices=('float64',
+                                                                           'float32')),
+    'uncertainty': _P('none', 'per-point uncertainty fields of the output',
+                      choices=('none', 'sigma', 'covariance')),
+    'scanner_sigma_m': _P(0.0, 'isotropic scanner noise in the uncertainty fields (m)',
+                          '[0, 1]'),
+    'max_pose_gap_s': _P(3.0, 'bracketing poses of a cloud at most this far apart (s)',
+                         '(0, 3600]'),
+    'exposure_s': _P(0.0, 'exposure time when /scanner/info does not give it (s)',
+                     '[0, 60]'),
+    'stability_translation_m': _P(200e-6, 'pose motion allowed around the exposure (m)',
+                                  '[0, 1000]'),
+    'stability_rotation_rad': _P(2e-3, 'pose rotation allowed around the exposure (rad)',
+                                 '[0, 3.2]'),
+    'stability_chi2': _P(22.46, 'Mahalanobis limit of that motion; 0 = off', '[0, 1e9]'),
+    'max_wait_s': _P(2.0, 'wait for the pose after the exposure at most this long (wall s)',
+                     '[0, 3600]'),
+    'max_pending': _P(16, 'clouds waiting for their pose at most', '[1, 100000]'),
+    'pose_history_s': _P(10.0, 'pose history kept behind the newest pose (s)', '(0, 3600]',
+                         read_only=True),
+    'publish_scanner_pose': _P(True, 'publish T_world_scanner of each cloud'),
+    'diagnostics_period_s': _P(1.0, 'period of the /diagnostics status (s)', '[0.01, 3600]',
+                               read_only=True),
+    'reload_check_period_s': _P(1.0, 'period of the file replacement check (s); 0 = never',
+                                '[0, 3600]', read_only=True,
+                                check=(lambda v: v == 0 or v >= 0.01, '0 or >= 0.01')),
+    'depth': _P(10, 'reliable keep-last depth of the cloud topics', '[1, 100000]',
+                read_only=True),
+    'compute_threads': _P(_affine_jit.DEFAULT_THREADS, 'threads of the compiled point loop; '
+                          '0 = one per core', '[0, 1024]', read_only=True),
+    'max_pose_lead_s': _P(1.0, "a pose stamped more than this ahead of the node's clock is "
+                          'rejected (s)', '[0, 3600]', read_only=True),
+    'health_window_s': _P(10.0, 'window of the drop ratio of the health status (s)',
+                          '(0, 3600]', read_only=True),
+    'drop_warn_ratio': _P(0.01, 'health WARN above this drop ratio over the window',
+                          '[0, 1]', read_only=True),
+    'drop_error_ratio': _P(0.2, 'health ERROR above this drop ratio over the window',
+                           '[0, 1]', read_only=True),
+    'clock_timeout_s': _P(2.0, 'with use_sim_time, health WARN when no /clock arrived for '
+                          'this long (wall s)', '(0, 600]', read_only=True),
 }
 _PRECISION = {'float64': 'f8', 'float32': 'f4'}
 
@@ -149,9 +177,7 @@ class GlobalizerNode(Node):
         from std_msgs.msg import String
 
         C.use_sim_time_by_default(self)
-        p = self.p = C.declare_params(self, DEFAULTS)
-        for k, v in p.items():
-            self._check_param(k, v)
+        p = self.p = C.declare_params(self, PARAMS, apply=self._apply_params)
         ext = load_extrinsics(p['calibration_file'], p['field_file'])  # refuses to start
         self._file_keys = {k: _file_key(v) for k, v in ext.sources.items()}
         self.core = G.Globalizer(ext, self._config(), emit=self._emit, on_drop=self._on_drop)
@@ -170,14 +196,11 @@ class GlobalizerNode(Node):
         self.create_subscription(PoseWithCovarianceStamped, p['pose_topic'], self._on_pose,
                                  C.qos_subscriber(1000), raw=True)
         self.create_subscription(String, p['info_topic'], self._on_info, C.qos_subscriber(100))
-        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(0.05, self._expire)
         self.create_timer(float(p['diagnostics_period_s']), self._publish_diagnostics)
         if p['reload_check_period_s'] > 0:
             self.create_timer(float(p['reload_check_period_s']), self._check_files)
         self.diag.set(C.Diagnostics.OK, 'running')
-        if p['compute_threads'] < 0:
-            raise LsmetroError(f"compute_threads: expected >= 0, got {p['compute_threads']}")
         _affine_jit.set_threads(p['compute_threads'])
         # load the compiled point loop now (numba's cache, filled by scripts/setup.sh: about
         # a second), not in a thread: a compiler thread holding the GIL could delay a
@@ -206,15 +229,6 @@ class GlobalizerNode(Node):
             max_chi2=float(p['stability_chi2']) if p['stability_chi2'] > 0 else float('inf'),
             max_pending=int(p['max_pending']),
             pose_history_ns=int(float(p['pose_history_s']) * 1e9))
-
-    @staticmethod
-    def _check_param(name, value) -> None:
-        if name == 'output_precision' and value not in _PRECISION:
-            raise LsmetroError(f"output_precision: expected 'float64' or 'float32', got "
-                               f"{value!r}")
-        if name == 'uncertainty' and value not in ('none', 'sigma', 'covariance'):
-            raise LsmetroError(f"uncertainty: expected 'none', 'sigma' or 'covariance', got "
-                               f"{value!r}")
 
     # --- drops and outputs ----------------------------------------------------------------
 
@@ -282,13 +296,10 @@ class GlobalizerNode(Node):
 
     # --- configuration --------------------------------------------------------------------
 
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        new = {x.name: x.value for x in params if x.name in self.p}
-        try:
-            for k, v in new.items():
-                self._check_param(k, v)
-        except LsmetroError as e:
-            return SetParametersResult(successful=False, reason=str(e))
+    def _apply_params(self, new: dict) -> None:
+        """A parameter change (checked against PARAMS already): new files are read first
+        (an error refuses the change, naming the file), then the core's configuration is
+        replaced; the read-only parameters never get here."""
         files = {k: new.get(k, self.p[k]) for k in ('calibration_file', 'field_file')}
         ext = None
         if any(k in new for k in files):
@@ -296,7 +307,7 @@ class GlobalizerNode(Node):
                 ext = load_extrinsics(files['calibration_file'], files['field_file'])
             except LsmetroError as e:
                 self.get_logger().error(f'parameter change refused: {e}')
-                return SetParametersResult(successful=False, reason=str(e))
+                raise
         self.p.update(new)
         cfg = self._config()
         if (cfg.precision, cfg.uncertainty) != (self.core.cfg.precision,
@@ -306,7 +317,6 @@ class GlobalizerNode(Node):
         self.core.poses.max_gap_ns = cfg.max_pose_gap_ns
         if ext is not None:
             self._swap(ext, 'parameter change')
-        return SetParametersResult(successful=True)
 
     def _swap(self, ext: G.Extrinsics, why: str) -> None:
         self.core.extrinsics = ext     # a single reference assignment: never half-applied

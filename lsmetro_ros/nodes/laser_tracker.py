@@ -36,4 +36,4 @@ def main(args=None) -> int:
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

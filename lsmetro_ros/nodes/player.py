@@ -42,6 +42,31 @@ from lsmetro_ros.nodes._serialized import publish_serialized
 _NS = 1_000_000_000
 
 
+PARAMS = {
+    'bag': C.Param('', 'the bag directory (required)', read_only=True),
+    'rate': C.Param(1.0, 'playback speed factor (2.0: twice as fast as recorded)',
+                    '(0, 1000]', read_only=True),
+    'start_offset': C.Param(0.0, 'skip the first seconds of the bag (bag time, s)',
+                            '[0, 1e9]', read_only=True),
+    'loop': C.Param(False, 'start over at the end (each lap shifted by the bag duration)'),
+    'topics': C.Param(Parameter.Type.STRING_ARRAY, 'replay only these topics; empty = all',
+                      read_only=True),
+    'publish_clock': C.Param(True, 'publish /clock (the bag time)', read_only=True),
+    'clock_period': C.Param(0.01, '/clock ticks between messages (wall s); 0 = none',
+                            '[0, 60]', read_only=True),
+    'start_delay': C.Param(1.0, 'wait for discovery before the first message (wall s)',
+                           '[0, 3600]', read_only=True),
+    'wait_for_subscribers': C.Param(Parameter.Type.STRING_ARRAY, 'topics that must have a '
+                                    'subscriber before the first message (up to '
+                                    'wait_timeout)', read_only=True),
+    'wait_timeout': C.Param(30.0, 'longest wait for wait_for_subscribers (wall s)',
+                            '[0, 3600]', read_only=True),
+    'depth': C.Param(100, 'reliable queue depth (clouds: at most 10)', '[1, 100000]',
+                     read_only=True),
+    'exit_on_end': C.Param(True, 'shut down after the last message (unless loop)'),
+}
+
+
 class PlayerNode(Node):
     """Publishes a bag's raw messages in recorded time, and ``/clock``."""
 
@@ -50,17 +75,9 @@ class PlayerNode(Node):
         from lsmetro_ros.errors import FileFormatError
         from lsmetro_ros.io.bag import bag_info
 
-        p = self.p = C.declare_params(self, {
-            'bag': '', 'rate': 1.0, 'start_offset': 0.0, 'loop': False,
-            'topics': Parameter.Type.STRING_ARRAY, 'publish_clock': True,
-            'clock_period': 0.01, 'start_delay': 1.0,
-            'wait_for_subscribers': Parameter.Type.STRING_ARRAY, 'wait_timeout': 30.0,
-            'depth': 100, 'exit_on_end': True,
-        })
+        p = self.p = C.declare_params(self, PARAMS)
         if not p['bag']:
             raise FileFormatError('<bag>', 'parameter bag is not set')
-        if float(p['rate']) <= 0:
-            raise FileFormatError(p['bag'], f'rate must be > 0, got {p["rate"]}')
         info = bag_info(p['bag'])      # raises FileFormatError naming the bag
         self.info = info
         self.wanted = set(p['topics'] or [])
@@ -194,7 +211,7 @@ def _restamp(msgtype: str, data: bytes, shift_ns: int) -> bytes:
     return bytes(out)
 
 
-def main(args=None):
+def main(args=None) -> int:
     import sys
 
     from lsmetro_ros.errors import LsmetroError

@@ -37,11 +37,28 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy
 
-from lsmetro_ros.errors import InputError
+from lsmetro_ros.errors import LsmetroError
 from lsmetro_ros.io.messages import message_class
 from lsmetro_ros.nodes import _common as C
 
 _NS = 1_000_000_000
+
+
+PARAMS = {
+    'output': C.Param('bag', 'bag directory to create (must not exist)', read_only=True),
+    'topics': C.Param(Parameter.Type.STRING_ARRAY, 'topics to record; empty = every topic '
+                      'discovered', read_only=True),
+    'exclude': C.Param(['/rosout', '/parameter_events'], 'topics never recorded',
+                       read_only=True),
+    'timestamp': C.Param('header', "bag time of a message: 'header' = its header.stamp "
+                         "(receive time for headerless types), 'receive' = the receive time",
+                         read_only=True, choices=('header', 'receive')),
+    'depth': C.Param(1000, 'subscription queue depth', '[1, 1000000]', read_only=True),
+    'discovery_period': C.Param(0.5, 'how often new topics are looked for (wall s)',
+                                '[0.01, 3600]', read_only=True),
+    'compression': C.Param('zstd', 'MCAP chunk compression', read_only=True,
+                           choices=('zstd', 'none')),
+}
 
 
 class RecorderNode(Node):
@@ -52,14 +69,7 @@ class RecorderNode(Node):
         from lsmetro_ros.io.bag import BagWriter, typestore
 
         C.use_sim_time_by_default(self)
-        p = C.declare_params(self, {
-            'output': 'bag', 'topics': Parameter.Type.STRING_ARRAY,
-            'exclude': ['/rosout', '/parameter_events'], 'timestamp': 'header',
-            'depth': 1000, 'discovery_period': 0.5, 'compression': 'zstd',
-        })
-        if p['timestamp'] not in ('header', 'receive'):
-            raise InputError('recorder parameter timestamp', "'header' or 'receive'",
-                             repr(p['timestamp']))
+        p = C.declare_params(self, PARAMS)
         self.wanted = set(p['topics'] or [])
         self.exclude = set(p['exclude'] or [])
         self.use_header = p['timestamp'] == 'header'
@@ -188,13 +198,15 @@ def _starts_with_stamp(ts, msgtype: str) -> bool:
     return int(node_kind) == 2 and ref in ('std_msgs/msg/Header', 'builtin_interfaces/msg/Time')
 
 
-def main(args=None) -> None:
-    """Spin until SIGINT/SIGTERM, then drain what DDS still holds for us and close the bag.
+def main(args=None) -> int:
+    """Spin until SIGINT/SIGTERM, then drain what DDS still holds for us and close the bag;
+    returns the exit code (1, after one ``error:`` line, when the recorder cannot start).
 
     rclpy's own signal handlers are off here: on a signal the context would be shut down at
     once and the messages still queued for the recorder would be lost.
     """
     import signal
+    import sys
 
     from rclpy.signals import SignalHandlerOptions
 
@@ -207,7 +219,11 @@ def main(args=None) -> None:
     old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     try:
-        node = RecorderNode()
+        try:
+            node = RecorderNode()
+        except LsmetroError as e:
+            print(f'error: recorder: {e}', file=sys.stderr)
+            return 1
         while not stop and node.context.ok():
             rclpy.spin_once(node, timeout_sec=0.1)
         drained = node.drain()
@@ -222,7 +238,8 @@ def main(args=None) -> None:
             print(f'recorder: wrote {n} messages to {node.output}', flush=True)
             node.destroy_node()
         rclpy.try_shutdown()
+    return 0
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

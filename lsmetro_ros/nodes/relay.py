@@ -21,15 +21,22 @@ from lsmetro_ros.io.messages import message_class
 from lsmetro_ros.nodes import _common as C
 from lsmetro_ros.nodes._serialized import publish_serialized, take_in_place
 
+PARAMS = {
+    'input_topic': C.Param('/scanner/points', 'topic of the messages relayed', read_only=True),
+    'output_topic': C.Param('/relay/points', 'topic they are published on', read_only=True),
+    'msg_type': C.Param('sensor_msgs/msg/PointCloud2', "the topics' message type",
+                        read_only=True),
+    'depth': C.Param(10, 'reliable keep-last queue depth of both ends', '[1, 100000]',
+                     read_only=True),
+}
+
 
 class RelayNode(Node):
     """Raw subscription -> the same bytes published."""
 
     def __init__(self, **kwargs):
         super().__init__('relay', **kwargs)
-        p = C.declare_params(self, {'input_topic': '/scanner/points',
-                                    'output_topic': '/relay/points',
-                                    'msg_type': 'sensor_msgs/msg/PointCloud2', 'depth': 10})
+        p = C.declare_params(self, PARAMS)
         cls = message_class(p['msg_type'])
         qos = C.qos_subscriber(int(p['depth']))
         self.count = 0
@@ -50,4 +57,4 @@ def main(args=None) -> int:
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

@@ -19,7 +19,6 @@ Each event of ``Cell(scenario, seed).events(instrument='scanner')`` is published
 """
 from __future__ import annotations
 
-from lsmetro_ros.errors import InputError
 from lsmetro_ros.nodes import _common as C
 
 
@@ -33,7 +32,14 @@ class ScannerNode(C.SimInstrumentNode):
 
     instrument = 'scanner'
     cell_instruments = ('scanner',)
-    extra_params = {'decimate': 1, 'max_points': 0, 'grid_spacing': 0.0}
+    extra_params = {
+        'decimate': C.Param(1, 'publish every decimate-th point of each cloud', '[1, 1000000]'),
+        'max_points': C.Param(0, "the simulated scanner's cap on points per cloud (the sim "
+                            "thins its grid); 0 = the instrument file's", '[0, 1000000000]',
+                            read_only=True),
+        'grid_spacing': C.Param(0.0, "the simulated scanner's XY grid spacing (m); 0 = the "
+                              "instrument file's", '[0, 1]', read_only=True),
+    }
 
     def cell_options(self):
         return {'max_points': self.params['max_points'] or None,
@@ -41,9 +47,6 @@ class ScannerNode(C.SimInstrumentNode):
 
     def __init__(self, *, cell=None, **kwargs):
         super().__init__('scanner', cell=cell, **kwargs)
-        if self.params['decimate'] < 1:
-            raise InputError('scanner parameter decimate', 'an integer >= 1',
-                             self.params['decimate'])
 
     def transform(self, topic: str, payload):
         if topic != '/scanner/points' or self.params['decimate'] == 1:
@@ -59,4 +62,4 @@ def main(args=None) -> int:
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

@@ -5,7 +5,8 @@ at ``rate`` x wall time are published from a wall-clock timer (a slow host publi
 same ticks, later), so the set of stamps is deterministic.  With ``end_time`` > 0 the clock
 stops after the tick at ``end_time``.  Parameters (config/params/sim_clock.yaml):
 
-* ``rate`` (float, 10.0): sim seconds per wall second.
+* ``rate`` (float, 10.0): sim seconds per wall second; a change applies at once (sim time
+  goes on from where it is at the new rate).
 * ``period`` (float, 0.01 s): sim time between ticks.
 * ``start_time`` (float, 0.0 s), ``end_time`` (float, 0.0 s = run forever).
 * ``autostart`` (bool, true): start at once (``lsmetro simulate`` starts it after discovery).
@@ -18,10 +19,22 @@ import time
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from lsmetro_ros.errors import InputError
 from lsmetro_ros.nodes import _common as C
+from lsmetro_ros.nodes._common import Param
 
 _NS = 1_000_000_000
+
+PARAMS = {
+    'rate': Param(10.0, 'sim seconds per wall second (a change applies at once)', '(0, 1e6]'),
+    'period': Param(0.01, 'sim time between ticks (s)', '[1e-6, 3600]', read_only=True),
+    'start_time': Param(0.0, 'sim time of the first tick (s)', '[0, 1e9]', read_only=True),
+    'end_time': Param(0.0, 'sim time of the last tick (s); 0 = run forever', '[0, 1e9]',
+                      read_only=True),
+    'autostart': Param(True, 'start at once (lsmetro simulate starts the clock after '
+                       'discovery)', read_only=True),
+    'wall_timer_hz': Param(100.0, 'how often the wall timer publishes the due ticks (Hz)',
+                           '[0.1, 1000]', read_only=True),
+}
 
 
 class SimClockNode(Node):
@@ -32,13 +45,7 @@ class SimClockNode(Node):
         from rosgraph_msgs.msg import Clock as ClockMsg
 
         self._ClockMsg = ClockMsg
-        p = C.declare_params(self, {
-            'rate': 10.0, 'period': 0.01, 'start_time': 0.0, 'end_time': 0.0,
-            'autostart': True, 'wall_timer_hz': 100.0,
-        })
-        for name in ('rate', 'period', 'wall_timer_hz'):
-            if p[name] <= 0:
-                raise InputError(f'sim_clock parameter {name}', 'a value > 0', p[name])
+        p = C.declare_params(self, PARAMS, apply=self._apply_params)
         self.rate = float(p['rate'])
         self.period_ns = int(round(p['period'] * _NS))
         self.start_ns = int(round(p['start_time'] * _NS))
@@ -47,6 +54,7 @@ class SimClockNode(Node):
         self.ticks_published = 0
         self.done = False
         self._wall0: float | None = None
+        self._sim0_ns = self.start_ns       # sim time at _wall0 (moves on a rate change)
         self._pub = self.create_publisher(ClockMsg, '/clock', C.qos_clock(1000))
         self.diag = C.Diagnostics(self, 'sim clock')
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -72,10 +80,23 @@ class SimClockNode(Node):
             self._wall0 = time.monotonic()
             self.diag.set(C.Diagnostics.OK, f'running at {self.rate:g}x real time')
 
+    def _due_ns(self, now: float) -> int:
+        """Sim time due at monotonic wall time ``now`` (the clock must have started)."""
+        return self._sim0_ns + int((now - self._wall0) * self.rate * _NS)
+
     def _on_timer(self) -> None:
         if self._wall0 is None or self.done:
             return
-        self.publish_due(self.start_ns + int((time.monotonic() - self._wall0) * self.rate * _NS))
+        self.publish_due(self._due_ns(time.monotonic()))
+
+    def _apply_params(self, changes: dict) -> None:
+        if 'rate' in changes:       # sim time goes on from where it is, at the new rate
+            if self._wall0 is not None:
+                now = time.monotonic()
+                self._sim0_ns, self._wall0 = self._due_ns(now), now
+            self.rate = float(changes['rate'])
+            if self._wall0 is not None and not self.done:
+                self.diag.set(C.Diagnostics.OK, f'running at {self.rate:g}x real time')
 
     def publish_due(self, due_ns: int, *, max_ticks: int | None = None) -> int:
         """Publish the ticks up to sim time ``due_ns`` (at most ``max_ticks``); returns how
@@ -116,4 +137,4 @@ def main(args=None) -> int:
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())
