@@ -446,6 +446,9 @@ def run_node(node_cls, args=None) -> int:
     if module == '__main__':       # python -m lsmetro_ros.nodes.<name>
         module = getattr(sys.modules['__main__'].__spec__, 'name', module)
     name = module.rsplit('.', 1)[-1]
+    from lsmetro_ros.nodes import _dds
+
+    _dds.prepare(name)      # transport profile, security, allocator: before rclpy.init
     rclpy.init(args=args)
     node = executor = None
     code = 0
