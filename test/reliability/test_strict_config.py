@@ -347,7 +347,7 @@ def test_every_shipped_file_loads():
 
 def test_files_written_by_the_package_read_back(tmp_path):
     # every key the writers add (calibrate's condition/sigmas, field build's chi2 etc.)
-    from lsmetro_ros.cli.calibrate import calibration_file
+    from lsmetro_ros.pipeline.calibrate import calibration_file
 
     class R:
         T_ics_scanner, cov, method = np.eye(4), np.eye(6) * 1e-10, 'lsmetro'
@@ -366,7 +366,7 @@ def test_files_written_by_the_package_read_back(tmp_path):
 
 
 def test_certificates_beside_a_bag_are_checked(tmp_path):
-    from lsmetro_ros.cli.field import load_calibrations
+    from lsmetro_ros.pipeline.field import load_calibrations
     bag = tmp_path / 'bag'
     shutil.copytree(FIELD_BAG, bag)
     assert len(load_calibrations(bag)[0]) == 5            # the 5 MDCC bars
