@@ -19,8 +19,8 @@ Drops: ``sent`` (publisher) - ``globalized`` (the node's ``published`` counter o
 ``rss_growth_pct`` < 5 over 10 minutes, ``unaccounted_ratio`` <= 0.01 (``pass``).
 ``offered_rate_hz`` is what the publisher achieved (it can fall short of the target on a
 loaded machine: ``overload_achieved`` = offered / sustainable), estimated as sent over the
-span of the delivered clouds' stamps (a short run overestimates it by the few clouds lost
-before the first and after the last delivered one).  ``memcpy_GBps``: the
+span of the delivered clouds' stamps: the clouds lost before the first delivered one (the
+node's start-up: counted ``lost``) make it an overestimate on a short run.  ``memcpy_GBps``: the
 memory-copy bound of the machine on the output message (bench/globalizer's probe).
 """
 from __future__ import annotations
@@ -126,10 +126,14 @@ def rss_growth(samples, t0_ns: int, t1_ns: int) -> dict:
 
 
 def drop_accounting(sent: int | None, diagnostics: dict) -> dict:
-    """sent - globalized - counted drops (the node's /diagnostics counters)."""
+    """sent - globalized - counted drops (the node's /diagnostics counters: ``published``
+    and every ``dropped_<reason>`` of a cloud; ``dropped_pose_*`` count poses)."""
+    if not diagnostics:
+        raise RuntimeError('bench soak: no /diagnostics from the globalizer reached the '
+                           'subscriber: its counts are unknown')
     globalized = int(float(diagnostics.get('published', 0)))
     reasons = {k[len('dropped_'):]: int(float(v)) for k, v in diagnostics.items()
-               if k.startswith('dropped_')}
+               if k.startswith('dropped_') and not k.startswith('dropped_pose_')}
     counted = sum(reasons.values())
     out = {'sent': sent, 'globalized': globalized, 'counted_drops': counted,
            'drop_reasons': reasons, 'unaccounted': None, 'unaccounted_ratio': None}
@@ -191,18 +195,18 @@ def run(args) -> dict:
             sampler.stop()
     recv = np.asarray(res['receive_ns'], dtype=np.int64)
     lat = np.asarray(res['latency_ns'], dtype=np.int64)
+    if recv.size < 2:
+        raise RuntimeError(f'bench soak: {recv.size} cloud(s) delivered of '
+                           f'{res["published"]} sent; diagnostics {res["diagnostics"]}')
     out.update(drop_accounting(res['published'], res['diagnostics']))
     out['received'] = int(recv.size)
-    if recv.size >= 2:
-        stamps = recv - lat                      # publication times of the delivered clouds
-        span = (stamps.max() - stamps.min()) / NS + 1.0 / target
-        out['offered_rate_hz'] = res['published'] / span if res['published'] else None
-        out['duration_s'] = float((recv[-1] - recv[0]) / NS)
-        out['latency_ms_p50'] = float(np.percentile(lat, 50) / 1e6)
-        out.update(rss_growth(sampler.samples, int(recv[0]), int(recv[-1])))
-    else:
-        out.update({'offered_rate_hz': None, 'duration_s': 0.0, 'latency_ms_p50': None,
-                    **rss_growth(sampler.samples, 0, 0)})
+    stamps = recv - lat                          # publication times of the delivered clouds
+    span = (stamps.max() - stamps.min()) / NS + 1.0 / target
+    out['offered_rate_hz'] = res['published'] / span if res['published'] else None
+    out['duration_s'] = float((recv[-1] - recv[0]) / NS)
+    out['delivered_rate_hz'] = (recv.size - 1) / out['duration_s'] if out['duration_s'] else None
+    out['latency_ms_p50'] = float(np.percentile(lat, 50) / 1e6)
+    out.update(rss_growth(sampler.samples, int(recv[0]), int(recv[-1])))
     out['overload_achieved'] = (out['offered_rate_hz'] / rate0) if out['offered_rate_hz'] \
         else None
     out['node_transform_ms_last'] = res['diagnostics'].get('transform_ms')

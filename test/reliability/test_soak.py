@@ -44,7 +44,8 @@ def _check(out, sustainable=None):
     assert 0 <= out['unaccounted_ratio'] <= 1
     assert out['rss_samples'] >= 8 and 10 < out['rss_mb_first_window'] < 8000
     assert math.isfinite(out['rss_growth_pct']) and abs(out['rss_growth_pct']) < 100
-    assert 0.4 * 12 < out['duration_s'] < 30
+    # the first seconds can be lost to start-up (counted 'lost'): the delivered span is less
+    assert 2 < out['duration_s'] < 30
     assert out['warmup_s'] == pytest.approx(0.2 * out['duration_s'])
     assert out['memcpy_GBps'] is None or out['memcpy_GBps'] > 0.05
     assert isinstance(out['pass'], bool)
@@ -85,11 +86,13 @@ def test_rss_growth_windows():
 
 def test_drop_accounting():
     d = drop_accounting(100, {'published': '60', 'dropped_queue_full': '30',
-                              'dropped_lost': '7', 'pending': '2'})
+                              'dropped_lost': '7', 'pending': '2', 'dropped_pose_late': '5'})
     assert d['globalized'] == 60 and d['counted_drops'] == 37
     assert d['unaccounted'] == 3 and d['unaccounted_ratio'] == 0.03
     assert d['drop_reasons'] == {'queue_full': 30, 'lost': 7}
-    assert drop_accounting(None, {})['unaccounted'] is None
+    assert drop_accounting(None, {'published': 0})['unaccounted'] is None
+    with pytest.raises(RuntimeError, match='diagnostics'):
+        drop_accounting(10, {})
 
 
 def test_read_rss():
