@@ -274,6 +274,7 @@ def _dds_run(kind: str, args, tmp: Path, env: dict, watch=None, *, rate: float |
     me = [py, '-m', 'lsmetro_ros.bench.globalizer']
     common = ['--points', str(args.points), '--rate', str(rate), '--clouds',
               str(clouds), '--topic', out_topic, '--timeout', str(args.timeout),
+              '--idle', str(getattr(args, 'idle_s', 5.0)),
               '--linger', str(linger)]
     full_env = {**os.environ, **env}
     if env.get('LSMETRO_DDS_PROFILE') == 'none' and 'FASTDDS_DEFAULT_PROFILES_FILE' not in env:
@@ -538,7 +539,7 @@ def _sub_main(a) -> int:
             ex.spin_once(timeout_sec=0.1)
             if len(recv) != last:     # after the first cloud, stop 5 s after the last one
                 last = len(recv)
-                idle_end = time.monotonic() + 5.0 + 2.0 / a.rate
+                idle_end = time.monotonic() + a.idle + 2.0 / a.rate
     finally:
         end = time.monotonic() + a.linger    # the globalizer's last diagnostics (1 s period)
         while time.monotonic() < end:
@@ -564,6 +565,8 @@ if __name__ == '__main__':
     ap.add_argument('--uncertainty', default='none')
     ap.add_argument('--threads', type=int, default=None)
     ap.add_argument('--timeout', type=float, default=120.0)
+    ap.add_argument('--idle', type=float, default=5.0,
+                    help='subscriber: stop this long after the last cloud (s)')
     ap.add_argument('--result')
     ap.add_argument('--linger', type=float, default=1.5)
     ns = ap.parse_args()

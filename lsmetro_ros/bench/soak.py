@@ -13,10 +13,11 @@ node -> subscriber, the package's transport profile):
    the median of the first window after warm-up (window and warm-up: 20 % of the run, at
    most 60 s each; the clock starts at the first delivered cloud).
 
-Drops: ``sent`` (publisher) - ``globalized`` (the node's ``published`` counter on
-``/diagnostics``) - ``counted_drops`` (the sum of its ``dropped_<reason>`` counters) =
-``unaccounted``; ``unaccounted_ratio`` = unaccounted / sent.  Targets (issue 10):
-``rss_growth_pct`` < 5 over 10 minutes, ``unaccounted_ratio`` <= 0.01 (``pass``).
+Drops (bench globalizer's ``accounting``): ``sent`` (publisher) - ``globalized`` (the
+node's ``published`` counter on ``/diagnostics``) - ``counted_drops`` (the sum of its
+``dropped_<reason>`` counters of clouds) = ``unaccounted``; ``unaccounted_ratio`` =
+unaccounted / sent.  Targets (issue 10): ``rss_growth_pct`` < 5 over 10 minutes,
+``unaccounted_ratio`` <= 0.01 (``pass``).
 ``offered_rate_hz`` is what the publisher achieved (it can fall short of the target on a
 loaded machine: ``overload_achieved`` = offered / sustainable), estimated as sent over the
 span of the delivered clouds' stamps: the clouds lost before the first delivered one (the
@@ -35,14 +36,20 @@ from pathlib import Path
 
 import numpy as np
 
+from lsmetro_ros.errors import LsmetroError
+
 NS = 1_000_000_000
 TARGET_RSS_GROWTH_PCT = 5.0
 TARGET_UNACCOUNTED = 0.01
 
 
+class SoakError(LsmetroError):
+    """A soak run that cannot give its numbers (the node stalled, no diagnostics)."""
+
+
 def add_arguments(parser) -> None:
     parser.add_argument('--minutes', type=float, default=10.0, help='soak duration (min)')
-    parser.add_argument('--points', type=int, default=300_000, help='points per cloud')
+    parser.add_argument('--points', type=int, default=100_000, help='points per cloud')
     parser.add_argument('--factor', type=float, default=2.0,
                         help='offered rate / sustainable rate (default 2)')
     parser.add_argument('--probe-clouds', type=int, default=40,
@@ -125,27 +132,12 @@ def rss_growth(samples, t0_ns: int, t1_ns: int) -> dict:
     return out
 
 
-def drop_accounting(sent: int | None, diagnostics: dict) -> dict:
-    """sent - globalized - counted drops (the node's /diagnostics counters: ``published``
-    and every ``dropped_<reason>`` of a cloud; ``dropped_pose_*`` count poses)."""
-    if not diagnostics:
-        raise RuntimeError('bench soak: no /diagnostics from the globalizer reached the '
-                           'subscriber: its counts are unknown')
-    globalized = int(float(diagnostics.get('published', 0)))
-    reasons = {k[len('dropped_'):]: int(float(v)) for k, v in diagnostics.items()
-               if k.startswith('dropped_') and not k.startswith('dropped_pose_')}
-    counted = sum(reasons.values())
-    out = {'sent': sent, 'globalized': globalized, 'counted_drops': counted,
-           'drop_reasons': reasons, 'unaccounted': None, 'unaccounted_ratio': None}
-    if sent:
-        out['unaccounted'] = sent - globalized - counted
-        out['unaccounted_ratio'] = out['unaccounted'] / sent
-    return out
-
-
-def _run_args(points: int, rate: float, clouds: int, timeout: float):
+def _run_args(points: int, rate: float, clouds: int, timeout: float, idle_s: float = 5.0):
+    """bench.globalizer._dds_run's arguments; the subscriber stops ``idle_s`` after the
+    last delivered cloud (a stalled node must not end a soak early)."""
     return argparse.Namespace(points=points, rate=rate, clouds=clouds, timeout=timeout,
-                              uncertainty='none', compute_threads=None, precision='float64')
+                              uncertainty='none', compute_threads=None, precision='float64',
+                              idle_s=idle_s)
 
 
 def sustainable_rate(res: dict) -> float | None:
@@ -179,7 +171,7 @@ def run(args) -> dict:
                      'transform_ms': res['diagnostics'].get('transform_ms'),
                      'publish_ms': res['diagnostics'].get('publish_ms')}
             if rate0 is None:
-                raise RuntimeError(f'bench soak: the probe delivered too few clouds: {probe}')
+                raise SoakError(f'bench soak: the probe delivered too few clouds: {probe}')
         out['sustainable_rate_hz'] = rate0
         out['probe'] = probe
         target = float(args.factor) * rate0
@@ -189,16 +181,28 @@ def run(args) -> dict:
               file=sys.stderr)
         sampler = RssSampler(args.sample_s)
         try:
-            res = B._dds_run('globalizer', _run_args(n, target, clouds, duration_s + 60.0),
-                             Path(d), env, watch=sampler.watch)
+            idle = min(30.0, max(5.0, 0.1 * duration_s))
+            # linger past 2 max_wait_s, as bench globalizer's overload run: the node counts a
+            # cloud announced on /scanner/info and never received as lost after that long
+            res = B._dds_run('globalizer', _run_args(n, target, clouds, duration_s + 90.0,
+                                                     idle), Path(d), env, watch=sampler.watch,
+                             linger=6.0)
         finally:
             sampler.stop()
     recv = np.asarray(res['receive_ns'], dtype=np.int64)
     lat = np.asarray(res['latency_ns'], dtype=np.int64)
+    if res['published'] is None:
+        raise SoakError('bench soak: the publisher did not finish (the subscriber stopped '
+                           f'{idle:.0f} s after the last delivered cloud, at '
+                           f'{(recv[-1] - recv[0]) / NS if recv.size else 0:.0f} s): the '
+                           'node stalled; fewer --points or a less loaded machine')
     if recv.size < 2:
-        raise RuntimeError(f'bench soak: {recv.size} cloud(s) delivered of '
+        raise SoakError(f'bench soak: {recv.size} cloud(s) delivered of '
                            f'{res["published"]} sent; diagnostics {res["diagnostics"]}')
-    out.update(drop_accounting(res['published'], res['diagnostics']))
+    if not res['diagnostics']:
+        raise SoakError('bench soak: no /diagnostics from the globalizer reached the '
+                           'subscriber: its counts are unknown')
+    out.update(B.accounting(res['published'], res['diagnostics']))
     out['received'] = int(recv.size)
     stamps = recv - lat                          # publication times of the delivered clouds
     span = (stamps.max() - stamps.min()) / NS + 1.0 / target

@@ -11,7 +11,7 @@ import sys
 
 import pytest
 
-from lsmetro_ros.bench.soak import NS, drop_accounting, read_rss, rss_growth
+from lsmetro_ros.bench.soak import NS, read_rss, rss_growth
 
 FIELDS = ('minutes', 'points', 'duration_s', 'sustainable_rate_hz', 'target_rate_hz',
           'offered_rate_hz',
@@ -45,7 +45,7 @@ def _check(out, sustainable=None):
     assert out['rss_samples'] >= 8 and 10 < out['rss_mb_first_window'] < 8000
     assert math.isfinite(out['rss_growth_pct']) and abs(out['rss_growth_pct']) < 100
     # the first seconds can be lost to start-up (counted 'lost'): the delivered span is less
-    assert 2 < out['duration_s'] < 30
+    assert 3 <= out['duration_s'] < 30
     assert out['warmup_s'] == pytest.approx(0.2 * out['duration_s'])
     assert out['memcpy_GBps'] is None or out['memcpy_GBps'] > 0.05
     assert isinstance(out['pass'], bool)
@@ -54,6 +54,10 @@ def _check(out, sustainable=None):
 @pytest.mark.ros
 def test_soak_smoke():
     out = _soak('--sustainable-hz', '10', '--no-memcpy')
+    if out['duration_s'] < 3:
+        # the node's start-up (loading its compiled loop) took most of the 12 s on a loaded
+        # machine: those clouds are counted lost, but no RSS windows are left; once more
+        out = _soak('--sustainable-hz', '10', '--no-memcpy')
     _check(out, sustainable=10.0)
     assert out['memcpy_GBps'] is None
 
@@ -82,17 +86,6 @@ def test_rss_growth_windows():
     assert g['rss_growth_pct'] == pytest.approx(100 * 60 / 130, abs=1)
     assert g['rss_mb_max'] == 300
     assert rss_growth([], t0, t0)['rss_growth_pct'] is None
-
-
-def test_drop_accounting():
-    d = drop_accounting(100, {'published': '60', 'dropped_queue_full': '30',
-                              'dropped_lost': '7', 'pending': '2', 'dropped_pose_late': '5'})
-    assert d['globalized'] == 60 and d['counted_drops'] == 37
-    assert d['unaccounted'] == 3 and d['unaccounted_ratio'] == 0.03
-    assert d['drop_reasons'] == {'queue_full': 30, 'lost': 7}
-    assert drop_accounting(None, {'published': 0})['unaccounted'] is None
-    with pytest.raises(RuntimeError, match='diagnostics'):
-        drop_accounting(10, {})
 
 
 def test_read_rss():
