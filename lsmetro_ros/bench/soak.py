@@ -4,9 +4,11 @@
 globalizer benchmark's three processes (bench/globalizer.py: publisher -> ``globalizer``
 node -> subscriber, the package's transport profile):
 
-1. **probe**: ``--probe-clouds`` clouds published as fast as the publisher can; the node's
-   output rate while its input queue is full is its sustainable rate on this machine now
-   (``sustainable_rate_hz``: one over the median interval between delivered clouds);
+1. **probe**: ``--probe-clouds`` (30) clouds at ``--probe-hz`` (10); the node's own time
+   per cloud on ``/diagnostics`` gives its sustainable rate on this machine now,
+   ``sustainable_rate_hz`` = 1000 / (transform_ms + publish_ms), as bench globalizer's
+   overload run derives it (a flat-out probe does not work: the node then globalizes
+   nothing, see docs/reliability.md);
 2. **soak**: ``--factor`` (2) times that rate for ``--minutes``.  The node's resident memory
    is sampled every ``--sample-s`` s (``/proc/PID/status``: VmRSS, and RssAnon without the
    mapped shared-memory segments).  ``rss_growth_pct`` = median of the last window over
@@ -52,8 +54,10 @@ def add_arguments(parser) -> None:
     parser.add_argument('--points', type=int, default=100_000, help='points per cloud')
     parser.add_argument('--factor', type=float, default=2.0,
                         help='offered rate / sustainable rate (default 2)')
-    parser.add_argument('--probe-clouds', type=int, default=40,
-                        help='clouds of the sustainable-rate probe (published flat out)')
+    parser.add_argument('--probe-clouds', type=int, default=30,
+                        help='clouds of the sustainable-rate probe')
+    parser.add_argument('--probe-hz', type=float, default=10.0,
+                        help='their rate (Hz): well below the node\'s capacity')
     parser.add_argument('--sustainable-hz', type=float, default=None,
                         help='skip the probe and take this sustainable rate (Hz)')
     parser.add_argument('--sample-s', type=float, default=1.0, help='RSS sampling period (s)')
@@ -140,10 +144,12 @@ def _run_args(points: int, rate: float, clouds: int, timeout: float, idle_s: flo
                               idle_s=idle_s)
 
 
-def sustainable_rate(res: dict) -> float | None:
-    """One over the median interval between delivered clouds (the node's pace)."""
-    r = np.diff(np.asarray(res['receive_ns'], dtype=np.int64))
-    return float(NS / np.median(r)) if r.size >= 3 else None
+def sustainable_rate(diagnostics: dict) -> float | None:
+    """The node's own pace: 1000 / (transform_ms + publish_ms) of its last cloud, as bench
+    globalizer's overload run derives it."""
+    per_cloud_ms = float(diagnostics.get('transform_ms') or 0) + \
+        float(diagnostics.get('publish_ms') or 0)
+    return 1000.0 / per_cloud_ms if per_cloud_ms > 0 else None
 
 
 def run(args) -> dict:
@@ -162,11 +168,11 @@ def run(args) -> dict:
         if args.sustainable_hz:
             rate0, probe = float(args.sustainable_hz), {'given': True}
         else:
-            print(f'bench soak: probe, {args.probe_clouds} clouds of {n} points flat out',
-                  file=sys.stderr)
-            res = B._dds_run('globalizer', _run_args(n, 1000.0, args.probe_clouds, 60.0),
-                             Path(d), env)
-            rate0 = sustainable_rate(res)
+            print(f'bench soak: probe, {args.probe_clouds} clouds of {n} points at '
+                  f'{args.probe_hz} Hz', file=sys.stderr)
+            res = B._dds_run('globalizer', _run_args(n, args.probe_hz, args.probe_clouds,
+                                                     60.0), Path(d), env)
+            rate0 = sustainable_rate(res['diagnostics'])
             probe = {'sent': res['published'], 'delivered': len(res['receive_ns']),
                      'transform_ms': res['diagnostics'].get('transform_ms'),
                      'publish_ms': res['diagnostics'].get('publish_ms')}
@@ -181,7 +187,7 @@ def run(args) -> dict:
               file=sys.stderr)
         sampler = RssSampler(args.sample_s)
         try:
-            idle = min(30.0, max(5.0, 0.1 * duration_s))
+            idle = max(5.0, duration_s)        # a stall shows as a gap, it ends nothing
             # linger past 2 max_wait_s, as bench globalizer's overload run: the node counts a
             # cloud announced on /scanner/info and never received as lost after that long
             res = B._dds_run('globalizer', _run_args(n, target, clouds, duration_s + 90.0,
@@ -208,6 +214,7 @@ def run(args) -> dict:
     span = (stamps.max() - stamps.min()) / NS + 1.0 / target
     out['offered_rate_hz'] = res['published'] / span if res['published'] else None
     out['duration_s'] = float((recv[-1] - recv[0]) / NS)
+    out['max_delivery_gap_s'] = float(np.diff(recv).max() / NS)
     out['delivered_rate_hz'] = (recv.size - 1) / out['duration_s'] if out['duration_s'] else None
     out['latency_ms_p50'] = float(np.percentile(lat, 50) / 1e6)
     out.update(rss_growth(sampler.samples, int(recv[0]), int(recv[-1])))

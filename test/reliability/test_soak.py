@@ -65,9 +65,9 @@ def test_soak_smoke():
 @pytest.mark.ros
 @pytest.mark.slow
 def test_soak_smoke_with_probe():
-    out = _soak('--probe-clouds', '30')
+    out = _soak('--probe-clouds', '20')
     _check(out)
-    assert out['probe']['delivered'] >= 4 and out['memcpy_GBps'] > 0.05
+    assert out['probe']['delivered'] >= 10 and out['memcpy_GBps'] > 0.05
 
 
 def test_rss_growth_windows():
