@@ -18,8 +18,8 @@ node -> subscriber, the package's transport profile):
 Drops (bench globalizer's ``accounting``): ``sent`` (publisher) - ``globalized`` (the
 node's ``published`` counter on ``/diagnostics``) - ``counted_drops`` (the sum of its
 ``dropped_<reason>`` counters of clouds) = ``unaccounted``; ``unaccounted_ratio`` =
-unaccounted / sent.  Targets (issue 10): ``rss_growth_pct`` < 5 over 10 minutes,
-``unaccounted_ratio`` <= 0.01 (``pass``).
+unaccounted / sent (negative: clouds counted twice).  Targets (issue 10):
+``rss_growth_pct`` < 5 over 10 minutes, ``|unaccounted_ratio|`` <= 0.01 (``pass``).
 ``offered_rate_hz`` is what the publisher achieved (it can fall short of the target on a
 loaded machine: ``overload_achieved`` = offered / sustainable), estimated as sent over the
 span of the delivered clouds' stamps: the clouds lost before the first delivered one (the
@@ -228,5 +228,5 @@ def run(args) -> dict:
     out['pass'] = bool(out['rss_growth_pct'] is not None
                        and out['rss_growth_pct'] < TARGET_RSS_GROWTH_PCT
                        and out['unaccounted_ratio'] is not None
-                       and out['unaccounted_ratio'] <= TARGET_UNACCOUNTED)
+                       and abs(out['unaccounted_ratio']) <= TARGET_UNACCOUNTED)
     return out
