@@ -145,6 +145,24 @@ def _stage_path(target: Path) -> Path:
     return t.parent / f'.{t.name}.partial-{os.getpid()}' / t.name
 
 
+def _remove_leftovers(target: Path) -> None:
+    """Staging folders of ``target`` left by killed runs (their process is gone)."""
+    for p in target.parent.glob(f'.{target.name}.partial-*'):
+        try:
+            pid = int(p.name.rsplit('-', 1)[1])
+        except ValueError:
+            continue
+        if pid != os.getpid():
+            try:
+                os.kill(pid, 0)
+                continue                # a live run (perhaps another command) owns it
+            except ProcessLookupError:
+                pass
+            except PermissionError:
+                continue
+        _remove(p)
+
+
 @contextlib.contextmanager
 def staged_dir(path, *, command: str, force: bool = False, inputs: Iterable = (),
                option: str = '--out', make: bool = True, reuse: bool = True) -> Iterator[Path]:
@@ -159,7 +177,7 @@ def staged_dir(path, *, command: str, force: bool = False, inputs: Iterable = ()
     target = _abs(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     stage = _stage_path(target)
-    _remove(stage.parent)              # a leftover of a killed run with the same pid
+    _remove_leftovers(target)
     stage.parent.mkdir()
     if make:
         stage.mkdir()

@@ -6,6 +6,7 @@ failed command left a partial bag that ``bag info`` accepted.
 """
 import hashlib
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -287,6 +288,25 @@ def test_field_build_failing_at_the_report_leaves_no_field_file(tmp_path, monkey
                  '--report', str(rep), '--quiet', '--bootstrap', '5']) == 0
     assert json.loads(rep.read_text())['field_file'] == str(out)
     assert sorted(p.name for p in tmp_path.iterdir()) == ['field.json', 'field.yaml']
+
+
+def test_leftovers_of_killed_runs_are_removed(tmp_path):
+    """A SIGKILLed run leaves its hidden staging folder; the next run removes it (only
+    when its process is gone)."""
+    import subprocess
+    import sys
+
+    dead = subprocess.run([sys.executable, '-c', 'import os; print(os.getpid())'],
+                          capture_output=True, text=True).stdout.strip()
+    left = tmp_path / f'.bag.partial-{dead}'
+    (left / 'bag').mkdir(parents=True)
+    (left / 'bag' / 'metadata.yaml').write_text('x')
+    alive = tmp_path / f'.bag.partial-{os.getppid()}'
+    alive.mkdir()
+    with O.staged_dir(tmp_path / 'bag', command='t') as stage:
+        (stage / 'a').write_text('a')
+    assert not left.exists() and alive.exists()
+    assert (tmp_path / 'bag' / 'a').read_text() == 'a'
 
 
 def test_staged_files_refuse_folders_and_clean_up(tmp_path):
