@@ -23,9 +23,13 @@ def test_demo_end_to_end_and_rerun_over_old_output(tmp_path):
         assert (out / f).is_file(), f
     rows = json.loads((out / 'report' / 'results.json').read_text())['rows']
     assert any('SSE' in row['metric'] for row in rows)
-    # a second run replaces the old output (old bags rewritten, not refused)
-    (out / 'report' / 'stale.txt').write_text('old')
+    # a second run replaces the old output (old bags rewritten, not refused); a file that
+    # someone else put there stays (issue 10: only the files the demo writes are replaced)
+    (out / 'report' / 'notes.txt').write_text('mine')
+    old_md = (out / 'report' / 'report.md').read_text()
     r = subprocess.run(cmd + ['--seed', '1'], capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
     assert json.loads((out / 'summary.json').read_text())['seed'] == 1
-    assert not (out / 'report' / 'stale.txt').exists()
+    assert (out / 'report' / 'notes.txt').read_text() == 'mine'
+    assert (out / 'report' / 'report.md').read_text() != old_md
+    assert not [p for p in out.rglob('*') if '.partial-' in p.name or '.old-' in p.name]
