@@ -61,7 +61,8 @@ setup(
     ],
     extras_require={
         'ros': ROS_WHEELS,
-        'dev': ['pytest>=8', 'pytest-xdist>=3.5', 'ruff>=0.5', 'colcon-common-extensions>=0.3'],
+        'dev': ['pytest>=8', 'pytest-xdist>=3.5', 'ruff>=0.5', 'colcon-common-extensions>=0.3',
+                'hypothesis>=6'],
     },
     zip_safe=True,
     maintainer='lsmetro_ros developers',

@@ -250,7 +250,8 @@ def _write_extrinsics(tmp: Path) -> tuple[Path, Path]:
 
 
 def _dds_run(kind: str, args, tmp: Path, env: dict, *, rate: float | None = None,
-             clouds: int | None = None, linger: float = 1.5) -> dict:
+             clouds: int | None = None, linger: float = 1.5, idle: float = 5.0,
+             node_params: dict | None = None) -> dict:
     rate = args.rate if rate is None else rate
     clouds = args.clouds if clouds is None else clouds
     calib, field, _ = _write_extrinsics(tmp)
@@ -266,13 +267,15 @@ def _dds_run(kind: str, args, tmp: Path, env: dict, *, rate: float | None = None
             mid += ['-p', f'compute_threads:={args.compute_threads}']
         if args.precision != 'float64':
             mid += ['-p', f'output_precision:={args.precision}']
+        for k, v in (node_params or {}).items():
+            mid += ['-p', f'{k}:={v}']
     else:
         mid = [py, '-m', 'lsmetro_ros.nodes.relay', '--ros-args',
                '-p', f'output_topic:={out_topic}']
     me = [py, '-m', 'lsmetro_ros.bench.globalizer']
     common = ['--points', str(args.points), '--rate', str(rate), '--clouds',
               str(clouds), '--topic', out_topic, '--timeout', str(args.timeout),
-              '--linger', str(linger)]
+              '--linger', str(linger), '--idle', str(idle)]
     full_env = {**os.environ, **env}
     if env.get('LSMETRO_DDS_PROFILE') == 'none' and 'FASTDDS_DEFAULT_PROFILES_FILE' not in env:
         full_env.pop('FASTDDS_DEFAULT_PROFILES_FILE', None)
@@ -533,11 +536,20 @@ def _sub_main(a) -> int:
             ex.spin_once(timeout_sec=0.1)
             if len(recv) != last:     # after the first cloud, stop 5 s after the last one
                 last = len(recv)
-                idle_end = time.monotonic() + 5.0 + 2.0 / a.rate
+                idle_end = time.monotonic() + a.idle + 2.0 / a.rate
     finally:
-        end = time.monotonic() + a.linger    # the globalizer's last diagnostics (1 s period)
-        while time.monotonic() < end:
+        # the globalizer's last diagnostics (1 s period): until its cloud counters have not
+        # changed for `linger` s (a node still working off a backlog, or counting the lost
+        # clouds, changes them), at most 30 s more
+        def total():
+            return sum(int(float(v)) for k, v in diag.items()
+                       if k == 'published' or k.startswith('dropped_'))
+        t_end = time.monotonic() + a.linger + 30.0
+        last_total, quiet_since = total(), time.monotonic()
+        while time.monotonic() < t_end and time.monotonic() - quiet_since < a.linger:
             ex.spin_once(timeout_sec=0.1)
+            if total() != last_total:
+                last_total, quiet_since = total(), time.monotonic()
         Path(a.result).write_text(json.dumps({'receive_ns': recv, 'latency_ns': lat,
                                               'bytes': sizes, 'diagnostics': diag,
                                               'foreign': foreign[0]}))
@@ -561,6 +573,7 @@ if __name__ == '__main__':
     ap.add_argument('--timeout', type=float, default=120.0)
     ap.add_argument('--result')
     ap.add_argument('--linger', type=float, default=1.5)
+    ap.add_argument('--idle', type=float, default=5.0)
     ns = ap.parse_args()
     if ns.role == 'core':
         print(json.dumps(core_timings(ns.points, repeat=ns.repeat, uncertainty=ns.uncertainty,
