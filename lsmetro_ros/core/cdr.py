@@ -12,8 +12,12 @@ and rosbag2 carry them), and the one PointField table of the package.
   :func:`fields_from_dtype`: PointField layouts <-> numpy structured dtypes (also
   re-exported by :mod:`lsmetro_ros.io.pointcloud2`, whose ``FieldSpec`` is this class).
 
-Why hand-written parsers and not rosbags' deserializer: see :data:`BENCHMARK`
-(``scripts/bench_cdr.py``).
+Why hand-written parsers and not rosbags' ``deserialize_cdr`` (``lsmetro bench cdr
+--json``, this machine, medians): a 1M-point PointCloud2 (16 MB) parses in 13 µs here
+(header only, the data a zero-copy view) against 12.3 ms for rosbags, which copies the
+data (949x); at 20k points 13 µs vs 47 µs (3.6x); a PoseWithCovarianceStamped 8.9 µs vs
+20.6 µs (2.3x). Both measurably win on the node's per-message path, so both stay; rosbags
+still reads everything else (io/bag.py).
 """
 from __future__ import annotations
 
