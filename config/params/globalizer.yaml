@@ -27,3 +27,8 @@
     reload_check_period_s: 1.0        # s, file replacement check (0 = never)
     depth: 10                         # reliable keep-last depth of the cloud topics
     compute_threads: 2                # threads of the compiled point loop (0 = one per core)
+    max_pose_lead_s: 1.0              # s, a pose stamped further ahead of the node's clock is rejected
+    health_window_s: 10.0             # s, window of the drop ratio of the health status
+    drop_warn_ratio: 0.01             # health WARN above this drop ratio over the window
+    drop_error_ratio: 0.2             # health ERROR above this drop ratio over the window
+    clock_timeout_s: 2.0              # s (wall), with use_sim_time: WARN when no /clock came

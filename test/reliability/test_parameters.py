@@ -336,3 +336,19 @@ def _node_topics(node):
                                   'feature_node', 'player', 'recorder'])
 def test_docs_topic_tables_are_the_nodes_topics(nodes, name):
     assert _doc_topics(name) == _node_topics(nodes[name])
+
+
+@pytest.mark.parametrize('name', sorted(LIVE))
+def test_params_files_hold_the_declared_defaults(name):
+    import yaml
+
+    path = ROOT / 'config' / 'params' / f'{name}.yaml'
+    values = yaml.safe_load(path.read_text())['/**']['ros__parameters']
+    specs = D.node_params(name)
+    assert set(values) - ROS_OWN <= set(specs), f'{path}: not a parameter of {name}'
+    for k, v in values.items():
+        if k in specs:
+            spec = specs[k]
+            assert Parameter.Type.from_parameter_value(v) == \
+                Parameter.Type.from_parameter_value(spec.default), f'{path}: {k} type'
+            assert spec.problem(v) is None and v == spec.default, f'{path}: {k}'
