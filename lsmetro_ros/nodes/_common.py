@@ -255,6 +255,13 @@ class Diagnostics:
         """Add ``n`` to counter ``key``."""
         self.counters[key] = self.counters.get(key, 0) + int(n)
 
+    def published(self, topic: str, n: int = 1) -> None:
+        """Count ``n`` messages published on ``topic`` (counters ``published`` and
+        ``published <topic>``): the convention by which a recorder checks, per topic, that
+        it received everything a publisher sent (nodes/recorder.py)."""
+        self.count('published', n)
+        self.count(f'published {topic}', n)
+
     def set(self, level: int, message: str) -> None:
         """Set the level (OK, WARN, ERROR, STALE) and message of the next status."""
         self.level, self.message = int(level), str(message)
@@ -407,7 +414,7 @@ class SimInstrumentNode(Node):
             out = self._M.payload_to_msg(self.msgtypes[topic], self.transform(topic, payload),
                                          stamp_ns=t_ns)
             self.pubs[topic].publish(out)
-            self.diag.count('published')
+            self.diag.published(topic)
             self.next_event += 1
         if self._diag_period_ns > 0 and now_ns >= self._next_diag_ns:
             self._next_diag_ns = (now_ns // self._diag_period_ns + 1) * self._diag_period_ns
@@ -439,6 +446,9 @@ def run_node(node_cls, args=None) -> int:
     if module == '__main__':       # python -m lsmetro_ros.nodes.<name>
         module = getattr(sys.modules['__main__'].__spec__, 'name', module)
     name = module.rsplit('.', 1)[-1]
+    from lsmetro_ros.nodes import _dds
+
+    _dds.prepare(name)      # transport profile, security, allocator: before rclpy.init
     rclpy.init(args=args)
     node = executor = None
     code = 0

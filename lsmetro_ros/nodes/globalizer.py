@@ -22,8 +22,10 @@ import os
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 import struct
 import time
-from pathlib import Path
+from collections import deque
 
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 
 from lsmetro_ros.core import _affine_jit
@@ -92,60 +94,14 @@ PARAMS = {
                           'this long (wall s)', '(0, 600]', read_only=True),
 }
 _PRECISION = {'float64': 'f8', 'float32': 'f4'}
+#: keep-last depth of the /scanner/info subscription
+INFO_DEPTH = 10000
 
 
-DDS_PROFILE = 'lsmetro_fastdds.xml'
-
-
-def dds_profile_path() -> Path | None:
-    """The package's Fast DDS transport profile (config/dds/), installed or in the source tree."""
-    from lsmetro_ros.sim.scenario import config_dir
-
-    path = config_dir() / 'dds' / DDS_PROFILE
-    return path if path.is_file() else None
-
-
-def dds_profile_env() -> dict[str, str]:
-    """``FASTDDS_DEFAULT_PROFILES_FILE`` of the package's profile, unless the user chose one
-    (``FASTDDS_DEFAULT_PROFILES_FILE`` set) or opted out (``LSMETRO_DDS_PROFILE=none``),
-    or the RMW is not Fast DDS; ``LSMETRO_DDS_PROFILE=PATH`` picks another file."""
-    choice = os.environ.get('LSMETRO_DDS_PROFILE', '')
-    if choice == 'none' or 'FASTDDS_DEFAULT_PROFILES_FILE' in os.environ:
-        return {}
-    if os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
-        return {}
-    path = Path(choice) if choice else dds_profile_path()
-    return {'FASTDDS_DEFAULT_PROFILES_FILE': str(path)} if path else {}
-
-
-def apply_dds_profile() -> None:
-    """Put :func:`dds_profile_env` into this process' environment (before ``rclpy.init``),
-    and :func:`tune_malloc` (unless ``LSMETRO_MALLOC_TUNING=0``)."""
-    os.environ.update(dds_profile_env())
-    if os.environ.get('LSMETRO_MALLOC_TUNING', '1') != '0':
-        tune_malloc()
-
-
-def tune_malloc() -> bool:
-    """Keep big buffers on glibc's heap (no ``mmap`` per allocation, no trimming): every
-    30 MB message that rclpy and the RMW allocate per cloud (the received bytes, the
-    ``std::string`` of a serialised publish) then reuses warm pages instead of page-faulting
-    fresh ones. Returns False where glibc's ``mallopt`` is not available."""
-    import ctypes
-    import ctypes.util
-
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library('c') or 'libc.so.6')
-        m_trim_threshold, m_mmap_max = -1, -4
-        ok = libc.mallopt(m_mmap_max, 0) == 1
-        ok = libc.mallopt(m_trim_threshold, 1 << 30) == 1 and ok
-        return ok
-    except (OSError, AttributeError):
-        return False
-
-
-def load_extrinsics(calibration_file: str, field_file: str) -> G.Extrinsics:
-    """Read both files (raises :class:`lsmetro_ros.errors.FileFormatError` naming the file)."""
+def load_extrinsics(calibration_file: str, field_file: str, *, scanner_frame: str = 'scanner',
+                    world_frame: str = 'world') -> G.Extrinsics:
+    """Read both files (raises :class:`lsmetro_ros.errors.FileFormatError` naming the file);
+    the calibration must be ``ics -> scanner_frame``, the field's world ``world_frame``."""
     from lsmetro_ros.errors import FileFormatError
     from lsmetro_ros.io.extrinsics import read_calibration, read_field
 
@@ -153,7 +109,8 @@ def load_extrinsics(calibration_file: str, field_file: str) -> G.Extrinsics:
         raise FileFormatError('<calibration_file>', 'parameter calibration_file is not set')
     if not field_file:
         raise FileFormatError('<field_file>', 'parameter field_file is not set')
-    return G.Extrinsics.from_files(read_calibration(calibration_file), read_field(field_file),
+    return G.Extrinsics.from_files(read_calibration(calibration_file, child=scanner_frame),
+                                   read_field(field_file, world_frame=world_frame),
                                    {'calibration_file': calibration_file,
                                     'field_file': field_file})
 
@@ -176,13 +133,19 @@ class GlobalizerNode(Node):
         from sensor_msgs.msg import PointCloud2
         from std_msgs.msg import String
 
-        C.use_sim_time_by_default(self)
+        self._sim_time = C.use_sim_time_by_default(self)
         p = self.p = C.declare_params(self, PARAMS, apply=self._apply_params)
-        ext = load_extrinsics(p['calibration_file'], p['field_file'])  # refuses to start
+        ext = load_extrinsics(p['calibration_file'], p['field_file'],  # refuses to start
+                              scanner_frame=p['scanner_frame'], world_frame=p['world_frame'])
         self._file_keys = {k: _file_key(v) for k, v in ext.sources.items()}
-        self.core = G.Globalizer(ext, self._config(), emit=self._emit, on_drop=self._on_drop)
+        self.core = G.Globalizer(ext, self._config(), emit=self._emit, on_drop=self._on_drop,
+                                 on_reset=self._on_reset)
         self.diag = C.Diagnostics(self, 'globalizer')
         self.diag.counters = self.core.counters     # the core's counters, published as is
+        self._t_start = time.monotonic()
+        self._last_clock_wall: float | None = None   # wall time of the last /clock
+        self._health_samples: deque = deque()      # (wall s, published, cloud drops)
+        self._reload_problem = ''
         self._last_log = 0.0
         self._unlogged: dict[str, int] = {}
         self._timing = bool(os.environ.get('LSMETRO_GLOBALIZER_TIMING'))
@@ -191,16 +154,28 @@ class GlobalizerNode(Node):
         self.pub = self.create_publisher(PointCloud2, p['output_topic'], C.qos_subscriber(depth))
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, p['pose_output_topic'],
                                               C.qos_subscriber(depth))
+        events = SubscriptionEventCallbacks(message_lost=self._on_message_lost)
         take_in_place(self.create_subscription(PointCloud2, p['cloud_topic'], self._on_cloud,
-                                               C.qos_subscriber(depth), raw=True))
+                                               C.qos_subscriber(depth), raw=True,
+                                               event_callbacks=events))
         self.create_subscription(PoseWithCovarianceStamped, p['pose_topic'], self._on_pose,
                                  C.qos_subscriber(1000), raw=True)
-        self.create_subscription(String, p['info_topic'], self._on_info, C.qos_subscriber(100))
-        self.create_timer(0.05, self._expire)
-        self.create_timer(float(p['diagnostics_period_s']), self._publish_diagnostics)
+        # the announcements are how lost clouds are counted: a queue deep enough that no
+        # overload overwrites them (a few hundred bytes each; 100 lost a third at 5x)
+        self.create_subscription(String, p['info_topic'], self._on_info,
+                                 C.qos_subscriber(INFO_DEPTH))
+        if self._sim_time:     # the clock's arrival (health) and its jumps back (reset)
+            from rosgraph_msgs.msg import Clock as ClockMsg
+
+            self.create_subscription(ClockMsg, '/clock', self._on_clock, C.qos_clock(10))
+        # expiry, diagnostics and file checks on the wall clock: in sim time without /clock
+        # the node's own timers would never fire (clouds waiting forever, no diagnostics)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.05, self._expire, clock=wall)
+        self.create_timer(float(p['diagnostics_period_s']), self._publish_diagnostics,
+                          clock=wall)
         if p['reload_check_period_s'] > 0:
-            self.create_timer(float(p['reload_check_period_s']), self._check_files)
-        self.diag.set(C.Diagnostics.OK, 'running')
+            self.create_timer(float(p['reload_check_period_s']), self._check_files, clock=wall)
         _affine_jit.set_threads(p['compute_threads'])
         # load the compiled point loop now (numba's cache, filled by scripts/setup.sh: about
         # a second), not in a thread: a compiler thread holding the GIL could delay a
@@ -228,7 +203,8 @@ class GlobalizerNode(Node):
             max_motion_rad=float(p['stability_rotation_rad']),
             max_chi2=float(p['stability_chi2']) if p['stability_chi2'] > 0 else float('inf'),
             max_pending=int(p['max_pending']),
-            pose_history_ns=int(float(p['pose_history_s']) * 1e9))
+            pose_history_ns=int(float(p['pose_history_s']) * 1e9),
+            max_pose_lead_ns=int(float(p['max_pose_lead_s']) * 1e9))
 
     # --- drops and outputs ----------------------------------------------------------------
 
@@ -242,6 +218,17 @@ class GlobalizerNode(Node):
                                       f'{detail or G.REASONS.get(reason, "")}')
             self._unlogged.clear()
             self._last_log = now
+
+    def _on_reset(self, why: str) -> None:
+        self.get_logger().warning(f'{why}: pose buffer and waiting clouds reset')
+
+    def _on_message_lost(self, info) -> None:
+        """Clouds the RMW reports lost before they reached this node's queue (the QoS
+        message-lost event). Counted ``dds_lost``; where ``/scanner/info`` announces the
+        scans their announcements count the same clouds as ``lost``, so then this is
+        diagnostic only (``dds_lost`` is not a ``dropped_`` counter)."""
+        self.core.counters['dds_lost'] = self.core.counters.get('dds_lost', 0) + \
+            int(info.total_count_change)
 
     def _emit(self, out: G.GlobalCloud) -> None:
         t1 = time.perf_counter()
@@ -273,9 +260,19 @@ class GlobalizerNode(Node):
         try:
             info = json.loads(msg.data)
             self.core.set_exposure(int(info['stamp_ns']), int(info['exposure_ns']),
-                                   t_arrival=time.monotonic())
+                                   t_arrival=time.monotonic(), scan_id=info.get('scan_id'))
         except (ValueError, KeyError, TypeError):
             return
+
+    def _on_clock(self, msg) -> None:
+        self._last_clock_wall = time.monotonic()
+        self.core.observe_clock(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+
+    def _now_ns(self) -> int | None:
+        """The node's clock for the pose-lead check; None in sim time before any /clock."""
+        if self._sim_time:
+            return self.core.clock_ns
+        return self.get_clock().now().nanoseconds
 
     def _on_pose(self, raw: bytes) -> None:
         try:
@@ -283,7 +280,7 @@ class GlobalizerNode(Node):
         except G.CloudRejected as e:
             self.core.drop(e.reason, e.detail)
             return
-        self.core.add_pose(stamp_ns, frame, position, q_xyzw, cov)
+        self.core.add_pose(stamp_ns, frame, position, q_xyzw, cov, now_ns=self._now_ns())
 
     def _on_cloud(self, raw) -> None:       # bytes, or a memoryview (in-place take)
         if self._timing:   # wall clock - stamp: meaningful for live wall-clock stamps only
@@ -304,7 +301,8 @@ class GlobalizerNode(Node):
         ext = None
         if any(k in new for k in files):
             try:
-                ext = load_extrinsics(files['calibration_file'], files['field_file'])
+                frames = {k: new.get(k, self.p[k]) for k in ('scanner_frame', 'world_frame')}
+                ext = load_extrinsics(files['calibration_file'], files['field_file'], **frames)
             except LsmetroError as e:
                 self.get_logger().error(f'parameter change refused: {e}')
                 raise
@@ -330,26 +328,61 @@ class GlobalizerNode(Node):
         if keys == self._file_keys:
             return
         try:
-            ext = load_extrinsics(sources['calibration_file'], sources['field_file'])
+            ext = load_extrinsics(sources['calibration_file'], sources['field_file'],
+                                  scanner_frame=self.p['scanner_frame'],
+                                  world_frame=self.p['world_frame'])
         except LsmetroError as e:
             self._file_keys = keys     # report once per change, keep the old extrinsics
             c = self.core.counters
             c['reload_failed'] = c.get('reload_failed', 0) + 1
-            self.diag.set(C.Diagnostics.WARN, f'reload failed, previous extrinsics kept: {e}')
-            self.get_logger().error(f'reload failed, previous extrinsics kept: {e}')
+            self._reload_problem = f'reload failed, previous extrinsics kept: {e}'
+            self.get_logger().error(self._reload_problem)
             return
-        self.diag.set(C.Diagnostics.OK, 'running')
+        self._reload_problem = ''
         self._swap(ext, 'file replaced')
+
+    def health(self, now: float) -> tuple[int, str]:
+        """Level and message of the status at wall time ``now`` (monotonic s).
+
+        WARN when, in sim time, no ``/clock`` arrived for ``clock_timeout_s``; WARN / ERROR
+        when the clouds dropped or lost over the last ``health_window_s`` are more than
+        ``drop_warn_ratio`` / ``drop_error_ratio`` of the clouds received or lost in it;
+        WARN while a reload failed.
+        """
+        p, core = self.p, self.core
+        level, why = C.Diagnostics.OK, []
+        if self._sim_time:
+            last = self._t_start if self._last_clock_wall is None else self._last_clock_wall
+            if now - last > p['clock_timeout_s']:
+                level = C.Diagnostics.WARN
+                why.append('no /clock ' + ('yet' if self._last_clock_wall is None else
+                                           f'for {now - last:.1f} s') + ' (use_sim_time)')
+        s = self._health_samples
+        s.append((now, core.counters['published'], core.cloud_drops()))
+        while len(s) > 2 and now - s[1][0] >= p['health_window_s']:
+            s.popleft()
+        published, dropped = s[-1][1] - s[0][1], s[-1][2] - s[0][2]
+        ratio = dropped / (published + dropped) if published + dropped else 0.0
+        self.diag.values['drop_ratio'] = round(ratio, 4)
+        if ratio > p['drop_error_ratio'] or ratio > p['drop_warn_ratio']:
+            level = max(level, C.Diagnostics.ERROR if ratio > p['drop_error_ratio']
+                        else C.Diagnostics.WARN)
+            why.append(f'{dropped} of {published + dropped} clouds dropped over the last '
+                       f'{now - s[0][0]:.0f} s ({100 * ratio:.1f} %)')
+        if self._reload_problem:
+            level = max(level, C.Diagnostics.WARN)
+            why.append(self._reload_problem)
+        return level, '; '.join(why) or 'running'
 
     def _publish_diagnostics(self) -> None:
         self.diag.values['pending'] = len(self.core.pending)
         self.diag.values['poses_buffered'] = len(self.core.poses)
+        self.diag.set(*self.health(time.monotonic()))
         self.diag.publish()
 
 
 def main(args=None) -> int:
-    apply_dds_profile()
-    return C.run_node(GlobalizerNode, args)
+    return C.run_node(GlobalizerNode, args)     # with nodes/_dds.prepare
 
 
 if __name__ == '__main__':
