@@ -83,15 +83,15 @@ PARAMS = {
     'compute_threads': _P(_affine_jit.DEFAULT_THREADS, 'threads of the compiled point loop; '
                           '0 = one per core', '[0, 1024]', read_only=True),
     'max_pose_lead_s': _P(1.0, "a pose stamped more than this ahead of the node's clock is "
-                          'rejected (s)', '[0, 3600]', read_only=True),
+                          'rejected (s)', '[0, 3600]'),
     'health_window_s': _P(10.0, 'window of the drop ratio of the health status (s)',
-                          '(0, 3600]', read_only=True),
+                          '(0, 3600]'),
     'drop_warn_ratio': _P(0.01, 'health WARN above this drop ratio over the window',
-                          '[0, 1]', read_only=True),
+                          '[0, 1]'),
     'drop_error_ratio': _P(0.2, 'health ERROR above this drop ratio over the window',
-                           '[0, 1]', read_only=True),
+                           '[0, 1]'),
     'clock_timeout_s': _P(2.0, 'with use_sim_time, health WARN when no /clock arrived for '
-                          'this long (wall s)', '(0, 600]', read_only=True),
+                          'this long (wall s)', '(0, 600]'),
 }
 _PRECISION = {'float64': 'f8', 'float32': 'f4'}
 #: keep-last depth of the /scanner/info subscription

@@ -83,8 +83,6 @@ class PlayerNode(Node):
         p = self.p = C.declare_params(self, PARAMS)
         if not p['bag']:
             raise FileFormatError('<bag>', 'parameter bag is not set')
-        if float(p['rate']) <= 0:
-            raise FileFormatError(p['bag'], f'rate must be > 0, got {p["rate"]}')
         # raises FileFormatError naming the bag; a damaged one warns once, here
         self.bag = Bag(p['bag'], on_warning=lambda line: self.get_logger().warning(line))
         self.info = {'topics': self.bag.topics, 'message_count': self.bag.message_count}

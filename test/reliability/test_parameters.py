@@ -37,7 +37,9 @@ LIVE = {
     'globalizer': {'calibration_file', 'field_file', 'scanner_frame', 'world_frame',
                    'output_precision', 'uncertainty', 'scanner_sigma_m', 'max_pose_gap_s',
                    'exposure_s', 'stability_translation_m', 'stability_rotation_rad',
-                   'stability_chi2', 'max_wait_s', 'max_pending', 'publish_scanner_pose'},
+                   'stability_chi2', 'max_wait_s', 'max_pending', 'publish_scanner_pose',
+                   'max_pose_lead_s', 'health_window_s', 'drop_warn_ratio', 'drop_error_ratio',
+                   'clock_timeout_s'},
 }
 
 
@@ -199,6 +201,9 @@ def test_live_changes_take_effect(nodes):
     assert g.core.poses.max_gap_ns == 500_000_000 and g.p['max_pose_gap_s'] == 0.5
     assert _set(g, 'output_precision', 'float32').successful
     assert g.core.cfg.precision == 'f4'
+    assert _set(g, 'max_pose_lead_s', 5.0).successful
+    assert g.core.cfg.max_pose_lead_ns == 5_000_000_000
+    assert _set(g, 'drop_warn_ratio', 0.5).successful and g.p['drop_warn_ratio'] == 0.5
     s = nodes['scanner']
     assert _set(s, 'decimate', 3).successful
     cloud = np.zeros(10, dtype=[('x', 'f4'), ('y', 'f4'), ('z', 'f4')])
