@@ -9,7 +9,7 @@ Example::
 ``info`` reads every record of the bag and checks every chunk's CRC: a damaged chunk is one
 ``error: ...`` line naming the chunk, exit code 1.  A bag whose recording was killed (no
 metadata.yaml, no MCAP summary) or whose file is cut gives what it holds before the damage,
-with one ``warning: ... recovered N messages up to t = ...`` line.
+with one ``damaged: ... recovered N messages up to t = ...`` line (exit code 0).
 
 ``recover`` writes a complete bag (MCAP summary and index, CRCs, metadata.yaml with the
 right counts) of every whole message of a damaged one, leaving out (and naming) chunks whose
@@ -43,7 +43,8 @@ def _info(args) -> int:
 
     from lsmetro_ros.io.bag import bag_info, format_info
 
-    info = bag_info(args.bag_dir)
+    # the recovery line of a damaged bag is part of the output ('damaged:', "recovery")
+    info = bag_info(args.bag_dir, on_warning=lambda line: None)
     print(json.dumps(info) if args.json else format_info(info))
     return 0
 

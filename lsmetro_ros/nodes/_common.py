@@ -269,8 +269,13 @@ class SimInstrumentNode(Node):
             self.pubs[topic].publish(out)
             self.diag.published(topic)
             self.next_event += 1
-        if self._diag_period_ns > 0 and now_ns >= self._next_diag_ns:
-            self._next_diag_ns = (now_ns // self._diag_period_ns + 1) * self._diag_period_ns
+        # the plan's end is announced at once: a recorder checks its counts against it
+        plan_done = self.next_event == len(self.events) and not getattr(
+            self, '_plan_done_announced', False)
+        if plan_done or (self._diag_period_ns > 0 and now_ns >= self._next_diag_ns):
+            self._plan_done_announced = self.next_event == len(self.events)
+            if self._diag_period_ns > 0:
+                self._next_diag_ns = (now_ns // self._diag_period_ns + 1) * self._diag_period_ns
             left = len(self.events) - self.next_event
             self.diag.set(Diagnostics.OK, f'{left} events to come' if left else 'plan done')
             self.diag.publish(stamp_ns=now_ns)

@@ -81,6 +81,12 @@ def test_cut_bag_gives_every_whole_message_and_one_line(tmp_path, frac, capsys):
     # one warning per file and process, however many readers open it
     list(B.read_payloads(tmp_path / 'cut'))
     assert capsys.readouterr().err == ''
+    # bag info: exit 0, the line in its output
+    from lsmetro_ros.cli import main
+
+    assert main(['bag', 'info', str(tmp_path / 'cut')]) == 0
+    out = capsys.readouterr()
+    assert f'messages:  {whole}' in out.out and 'damaged:   ' in out.out and out.err == ''
 
 
 def test_unclosed_recording_without_metadata_is_read(tmp_path, capsys):

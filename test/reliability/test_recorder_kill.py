@@ -186,3 +186,36 @@ def test_recorder_output_exists_is_one_error_line(tmp_path):
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith('error: recorder: '), err
     assert str(tmp_path / 'rec') in lines[0] and 'exists' in lines[0]
+
+
+def test_sim_instrument_announces_its_counts_when_its_plan_is_done():
+    """The last announcement comes with the last event, not a diagnostics period later."""
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+
+    from lsmetro_ros.io import messages as M
+    from lsmetro_ros.nodes import _common as C
+
+    class Cell:
+        def events(self, instrument):
+            return [(1_000, '/robot/moving', {'data': True}),
+                    (2_000, '/robot/moving', {'data': False})]
+
+    class Fake(C.SimInstrumentNode):
+        instrument, cell_instruments = 'fake', ('fake',)
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        node = Fake('rel_fake_instrument', cell=Cell(), context=ctx, parameter_overrides=[
+            Parameter('diagnostics_period', value=100.0)])
+        sent = []
+        node.diag.publish = lambda stamp_ns=None: sent.append(dict(node.diag.counters))
+        for t in (1_500, 2_500, 3_500):
+            node._on_clock(Clock(clock=M.ns_to_stamp(t)))
+        assert sent == [{'published': 1, 'published /robot/moving': 1},
+                        {'published': 2, 'published /robot/moving': 2}]
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
