@@ -54,10 +54,10 @@ def load_graph(path, *, overrides: dict[str, Any] | None = None) -> dict[str, An
     parameters: graph-wide, then the node's, then ``overrides``).
     """
     from lsmetro_ros.cli.run import list_nodes
-    from lsmetro_ros.io.fileio import load_yaml
+    from lsmetro_ros.io.configs import load_graph_file
 
     path = Path(path)
-    data = load_yaml(path)
+    data = load_graph_file(path)   # unknown keys and wrong types refused by key path
     if not isinstance(data, dict) or not isinstance(data.get('nodes'), list) or \
             not data['nodes']:
         raise FileFormatError(path, 'expected a mapping with a non-empty list of nodes',
@@ -104,7 +104,7 @@ def load_graph(path, *, overrides: dict[str, Any] | None = None) -> dict[str, An
 
 
 def _resolve_file(graph_path: Path, name: str, key: str) -> Path:
-    from lsmetro_ros.sim.scenario import config_dir
+    from lsmetro_ros.paths import config_dir
 
     p = Path(name)
     for cand in ([p] if p.is_absolute() else [graph_path.parent / p, config_dir() / p,
