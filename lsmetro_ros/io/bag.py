@@ -85,7 +85,9 @@ class BagWriter:
     """Write a rosbag2 directory with MCAP storage from serialised CDR bytes.
 
     Use as a context manager (``close`` on exit writes the MCAP summary and metadata.yaml;
-    an exception inside the block still closes the bag so that what was written is kept)::
+    an exception inside the block still closes the MCAP file so that what was written is
+    kept, but writes no metadata.yaml: every reader then says the bag was not closed, and a
+    failed command leaves nothing that looks like a valid result)::
 
         with BagWriter(bag_dir) as w:
             w.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
@@ -168,8 +170,8 @@ class BagWriter:
     def __enter__(self) -> BagWriter:
         return self.open()
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, *exc) -> None:
+        self.close(complete=exc_type is None)
 
     @property
     def topics(self) -> dict[str, str]:
@@ -285,8 +287,9 @@ class BagWriter:
             'ros_distro': os.environ.get('ROS_DISTRO') or 'kilted',
         }}
 
-    def close(self) -> None:
-        """Write the MCAP summary and metadata.yaml (idempotent)."""
+    def close(self, *, complete: bool = True) -> None:
+        """Write the MCAP summary and metadata.yaml (idempotent); ``complete=False``: the
+        summary only (the bag reads as not closed)."""
         if not self._open:
             return
         self._open = False
@@ -303,7 +306,8 @@ class BagWriter:
             os.fsync(self._file.fileno())
         finally:
             self._file.close()
-        atomic_write_text(self.path / 'metadata.yaml', _yaml_text(meta))
+        if complete:
+            atomic_write_text(self.path / 'metadata.yaml', _yaml_text(meta))
         _fsync_dir(self.path)
 
 

@@ -240,3 +240,18 @@ def test_field_build_on_a_cut_recording(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 0, err
     assert err.count('recovered') == 1 and 'warning:' in err
+
+
+def test_writer_left_by_an_exception_does_not_look_complete(tmp_path, capsys):
+    ts = B.typestore()
+    with pytest.raises(RuntimeError):
+        with B.BagWriter(tmp_path / 'out') as w:
+            w.add_topic('/tracker/ics_pose', M.POSE_COV)
+            for k in range(14):
+                w.write_raw('/tracker/ics_pose', k, bytes(ts.serialize_cdr(_pose(k),
+                                                                           M.POSE_COV)))
+            raise RuntimeError('the command failed')
+    assert not (tmp_path / 'out' / 'metadata.yaml').exists()
+    assert len(list(B.read_raw(tmp_path / 'out'))) == 14         # kept, and said so:
+    assert 'recovered 14 messages' in capsys.readouterr().err
+    assert B.bag_info(tmp_path / 'out')['recovery']
