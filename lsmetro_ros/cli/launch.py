@@ -130,14 +130,14 @@ def node_command(node: dict[str, Any], params_file: Path | None = None) -> list[
 
 
 def _parse_set(items: list[str]) -> dict[str, Any]:
-    import yaml
+    from lsmetro_ros.io.schema import parse_yaml
 
     out = {}
     for s in items:
         if '=' not in s:
             raise FileFormatError('--set', f'expected KEY=VALUE, got {s!r}')
         k, v = s.split('=', 1)
-        out[k.strip()] = yaml.safe_load(v)
+        out[k.strip()] = parse_yaml(v, f'--set {k.strip()}')   # aliases bounded
     return out
 
 

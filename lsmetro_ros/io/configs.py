@@ -71,7 +71,7 @@ CERTIFICATES = Map({
                 'scanner': Map({'model': Str(), 'point_sigma_m': _NONNEG,
                                 'per_scan_strain': _NONNEG, 'per_scan_rotation_rad': _NONNEG,
                                 'per_scan_translation_m': _NONNEG})}),
-}, required=('format', 'version', 'artifacts'))
+}, required=('artifacts',))
 
 #: ``format: lsmetro-bars`` (docs/field.md)
 BARS = Map({
