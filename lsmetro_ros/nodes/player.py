@@ -4,6 +4,11 @@ Every message is published as the serialised bytes the bag holds, on its own top
 type, when ``(bag time - start) / rate`` of wall time has passed; ``/clock`` carries the bag
 time (sim time), so that nodes with ``use_sim_time`` run from the bag exactly as from the
 instruments.  A recorded ``/clock`` is not replayed (the player publishes its own).
+Each topic is offered with the durability and reliability its publishers offered when it
+was recorded (metadata.yaml's ``offered_qos_profiles``: a transient-local topic stays
+transient-local, so late subscribers still get the backlog).  A damaged bag (cut, not
+closed) is played up to the damage, with one warning saying what was recovered; a chunk
+whose CRC fails stops the player with an error naming it.
 
 Parameters:
 
@@ -42,27 +47,47 @@ from lsmetro_ros.nodes._serialized import publish_serialized
 _NS = 1_000_000_000
 
 
+PARAMS = {
+    'bag': C.Param('', 'the bag directory (required)', read_only=True),
+    'rate': C.Param(1.0, 'playback speed factor (2.0: twice as fast as recorded)',
+                    '(0, 1000]', read_only=True),
+    'start_offset': C.Param(0.0, 'skip the first seconds of the bag (bag time, s)',
+                            '[0, 1e9]', read_only=True),
+    'loop': C.Param(False, 'start over at the end (each lap shifted by the bag duration)'),
+    'topics': C.Param(Parameter.Type.STRING_ARRAY, 'replay only these topics; empty = all',
+                      read_only=True),
+    'publish_clock': C.Param(True, 'publish /clock (the bag time)', read_only=True),
+    'clock_period': C.Param(0.01, '/clock ticks between messages (wall s); 0 = none',
+                            '[0, 60]', read_only=True),
+    'start_delay': C.Param(1.0, 'wait for discovery before the first message (wall s)',
+                           '[0, 3600]', read_only=True),
+    'wait_for_subscribers': C.Param(Parameter.Type.STRING_ARRAY, 'topics that must have a '
+                                    'subscriber before the first message (up to '
+                                    'wait_timeout)', read_only=True),
+    'wait_timeout': C.Param(30.0, 'longest wait for wait_for_subscribers (wall s)',
+                            '[0, 3600]', read_only=True),
+    'depth': C.Param(100, 'reliable queue depth (clouds: at most 10)', '[1, 100000]',
+                     read_only=True),
+    'exit_on_end': C.Param(True, 'shut down after the last message (unless loop)'),
+}
+
+
 class PlayerNode(Node):
     """Publishes a bag's raw messages in recorded time, and ``/clock``."""
 
     def __init__(self, **kwargs):
         super().__init__('player', **kwargs)
         from lsmetro_ros.errors import FileFormatError
-        from lsmetro_ros.io.bag import bag_info
+        from lsmetro_ros.io.bag import Bag
 
-        p = self.p = C.declare_params(self, {
-            'bag': '', 'rate': 1.0, 'start_offset': 0.0, 'loop': False,
-            'topics': Parameter.Type.STRING_ARRAY, 'publish_clock': True,
-            'clock_period': 0.01, 'start_delay': 1.0,
-            'wait_for_subscribers': Parameter.Type.STRING_ARRAY, 'wait_timeout': 30.0,
-            'depth': 100, 'exit_on_end': True,
-        })
+        p = self.p = C.declare_params(self, PARAMS)
         if not p['bag']:
             raise FileFormatError('<bag>', 'parameter bag is not set')
         if float(p['rate']) <= 0:
             raise FileFormatError(p['bag'], f'rate must be > 0, got {p["rate"]}')
-        info = bag_info(p['bag'])      # raises FileFormatError naming the bag
-        self.info = info
+        # raises FileFormatError naming the bag; a damaged one warns once, here
+        self.bag = Bag(p['bag'], on_warning=lambda line: self.get_logger().warning(line))
+        self.info = {'topics': self.bag.topics, 'message_count': self.bag.message_count}
         self.wanted = set(p['topics'] or [])
         self.pubs = {}
         self.published = 0
@@ -86,8 +111,20 @@ class PlayerNode(Node):
             if msgtype == POINTCLOUD2:
                 depth = min(depth, 10)
             pub = self.pubs[topic] = self.create_publisher(message_class(msgtype), topic,
-                                                           C.qos_subscriber(depth))
+                                                           self.topic_qos(topic, depth))
         return pub
+
+    def topic_qos(self, topic: str, depth: int):
+        """Reliable keep-last ``depth``, with the recorded publishers' durability
+        (transient-local when they all were) and reliability (best effort when one was)."""
+        from rclpy.qos import ReliabilityPolicy
+
+        offered = self.bag.offered_qos(topic)
+        qos = C.qos_subscriber(depth, transient_local=bool(offered) and all(
+            q.get('durability') == 'transient_local' for q in offered))
+        if any(q.get('reliability') == 'best_effort' for q in offered):
+            qos.reliability = ReliabilityPolicy.BEST_EFFORT
+        return qos
 
     def _publish_clock(self, t_ns: int) -> None:
         if self._clock_publisher is not None:
@@ -99,7 +136,8 @@ class PlayerNode(Node):
         from lsmetro_ros.io.bag import read_raw
 
         topics = None if not self.wanted else sorted(self.wanted)
-        for topic, msgtype, t_ns, data in read_raw(self.p['bag'], topics):
+        for topic, msgtype, t_ns, data in read_raw(self.p['bag'], topics,
+                                                   on_warning=lambda line: None):
             if topic == '/clock' and self._clock_publisher is not None:
                 continue
             yield topic, msgtype, t_ns, data
@@ -194,13 +232,13 @@ def _restamp(msgtype: str, data: bytes, shift_ns: int) -> bytes:
     return bytes(out)
 
 
-def main(args=None):
+def main(args=None) -> int:
     import sys
 
     from lsmetro_ros.errors import LsmetroError
-    from lsmetro_ros.nodes.globalizer import apply_dds_profile
+    from lsmetro_ros.nodes import _dds
 
-    apply_dds_profile()
+    _dds.prepare('player')
     rclpy.init(args=args)
     node = None
     try:
