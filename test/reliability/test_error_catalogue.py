@@ -21,6 +21,8 @@ BAGS = ROOT / 'bags'
 INSP = BAGS / 'rlshs-inspection'      # a golden bag with scanner clouds
 FIELD = BAGS / 'rlshs-field'          # a golden bag with GCP measurements
 CONFIG = ROOT / 'config'
+#: commands that read no input file (their bad input is a bad option or value)
+NO_INPUT_FILES = {'bench', 'dds', 'demo', 'security'}
 
 
 @pytest.fixture(scope='module')
@@ -75,6 +77,9 @@ def _cases(f):
         (['bag', 'info', f['garbage']], 'garbage file'),
         (['bag', 'info', f['notbag']], 'not a bag'),
         (['bag', 'info'], 'usage'),
+        (['bag', 'recover', f['missing_bag'], '--out', o / 'fixed'], 'missing bag'),
+        (['bag', 'recover', f['notbag'], '--out', o / 'fixed'], 'not a bag'),
+        (['bag', 'recover', f['garbage'], '--out', o / 'fixed'], 'garbage file'),
         (['field', 'build', f['missing_bag'], '--out', o / 'f.yaml'], 'missing bag'),
         (['field', 'build', f['notbag'], '--out', o / 'f.yaml'], 'not a bag'),
         (['field', 'build', FIELD, '--out', o / 'f.yaml', '--bars', f['cert_unknown'],
@@ -135,8 +140,8 @@ def _cases(f):
                   (['verify', test, '--config', f['missing']], 'missing file'),
                   (['verify', test, '--seed', 'x'], 'usage')]
     cases.append((['verify', 'transfer', '--config', f['verify_type']], 'wrong type'))
-    for bench in ('calib', 'field', 'globalizer', 'sim'):
-        cases.append((['bench', bench, '--no-such-option'], 'usage'))
+    # a bad option for every subcommand (the commands without input files have only these)
+    cases += [([*leaf, '--no-such-option'], 'usage') for leaf in _leaves(build_parser())]
     return [([str(a) for a in argv], what) for argv, what in cases]
 
 
@@ -161,10 +166,11 @@ def _check(rc, err, argv, what):
 def test_every_subcommand_gives_one_error_line(files, capsys):
     cases = _cases(files)
     covered = {tuple(a for a in argv[:2] if not a.startswith('-') and '/' not in a)
-               for argv, _ in cases}
+               for argv, what in cases if what != 'usage'}
     leaves = set(_leaves(build_parser()))
-    missing = [leaf for leaf in leaves if not any(c[:len(leaf)] == leaf for c in covered)]
-    assert not missing, f'subcommands without a bad-input case: {missing}'
+    missing = [leaf for leaf in leaves if leaf[0] not in NO_INPUT_FILES and
+               not any(c[:len(leaf)] == leaf for c in covered)]
+    assert not missing, f'subcommands without a bad-input-file case: {missing}'
     times = []
     t_all = time.perf_counter()
     for argv, what in cases:
