@@ -1,6 +1,6 @@
 """Rigid transforms, similarity transforms and their uncertainty.
 
-Conventions (docs/conventions.md, DESIGN.md):
+Conventions (docs/conventions.md):
 
 * ``T_a_b`` is a 4x4 homogeneous matrix mapping coordinates in frame ``b`` into frame
   ``a``: ``p_a = T_a_b @ p_b``; ``T_a_c = T_a_b @ T_b_c``.
@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
 from lsmetro_ros.errors import InputError
@@ -27,8 +28,11 @@ __all__ = [
     'invert_covariance', 'point_covariance_from_pose', 'rotation_angle',
 ]
 
+#: A float64 array: what every function here returns (4x4, (N, 3), 6-vectors, 6x6 ...).
+Array = npt.NDArray[np.float64]
 
-def as_points(points, name: str = 'points') -> np.ndarray:
+
+def as_points(points: npt.ArrayLike, name: str = 'points') -> Array:
     """Coerce to a float64 (N, 3) array or raise an :class:`InputError` naming ``name``."""
     arr = np.asarray(points, dtype=np.float64)
     if arr.ndim == 1 and arr.shape[0] == 3:
@@ -40,7 +44,7 @@ def as_points(points, name: str = 'points') -> np.ndarray:
     return arr
 
 
-def check_transform(T, name: str = 'T', *, tol: float = 1e-6) -> np.ndarray:
+def check_transform(T: npt.ArrayLike, name: str = 'T', *, tol: float = 1e-6) -> Array:
     """Return ``T`` as a float64 4x4 rigid transform; raise naming ``name`` otherwise."""
     T = np.asarray(T, dtype=np.float64)
     if T.shape != (4, 4):
@@ -55,7 +59,7 @@ def check_transform(T, name: str = 'T', *, tol: float = 1e-6) -> np.ndarray:
     return T
 
 
-def make_transform(R, t) -> np.ndarray:
+def make_transform(R: npt.ArrayLike, t: npt.ArrayLike) -> Array:
     """4x4 from a 3x3 rotation ``R`` and translation ``t`` (3,)."""
     T = np.eye(4)
     T[:3, :3] = np.asarray(R, dtype=np.float64)
@@ -63,43 +67,44 @@ def make_transform(R, t) -> np.ndarray:
     return T
 
 
-def invert(T_a_b) -> np.ndarray:
+def invert(T_a_b: npt.ArrayLike) -> Array:
     """``T_b_a`` from ``T_a_b`` (rigid)."""
     T_a_b = np.asarray(T_a_b, dtype=np.float64)
     R = T_a_b[:3, :3]
     return make_transform(R.T, -R.T @ T_a_b[:3, 3])
 
 
-def transform_points(T_a_b, points_b) -> np.ndarray:
+def transform_points(T_a_b: npt.ArrayLike, points_b: npt.ArrayLike) -> Array:
     """Map ``points_b`` (N, 3) in frame b into frame a with ``T_a_b`` (4x4, rigid or Sim3)."""
     T_a_b = np.asarray(T_a_b, dtype=np.float64)
     pts = np.asarray(points_b, dtype=np.float64)
-    return pts @ T_a_b[:3, :3].T + T_a_b[:3, 3]
+    out: Array = pts @ T_a_b[:3, :3].T + T_a_b[:3, 3]
+    return out
 
 
-def skew(v) -> np.ndarray:
+def skew(v: npt.ArrayLike) -> Array:
     """The 3x3 cross-product matrix ``[v]x`` (``skew(a) @ b == cross(a, b)``)."""
     x, y, z = np.asarray(v, dtype=np.float64).reshape(3)
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
-def exp_so3(rotvec) -> np.ndarray:
+def exp_so3(rotvec: npt.ArrayLike) -> Array:
     """Rotation matrix of a rotation vector (axis * angle, radians), (3,) or (N, 3)."""
     return Rotation.from_rotvec(np.asarray(rotvec, dtype=np.float64)).as_matrix()
 
 
-def log_so3(R) -> np.ndarray:
+def log_so3(R: npt.ArrayLike) -> Array:
     """Rotation vector (3,) of a rotation matrix (or (N, 3) of (N, 3, 3))."""
     return Rotation.from_matrix(np.asarray(R, dtype=np.float64)).as_rotvec()
 
 
-def rotation_angle(R) -> float:
+def rotation_angle(R: npt.ArrayLike) -> float:
     """The angle (radians) of rotation ``R``."""
     c = (np.trace(np.asarray(R, dtype=np.float64)) - 1.0) / 2.0
     return float(np.arccos(np.clip(c, -1.0, 1.0)))
 
 
-def R_from_q_xyzw(q_xyzw, *, tol: float = 1e-6) -> np.ndarray:
+def R_from_q_xyzw(q_xyzw: npt.ArrayLike, *, tol: float = 1e-6) -> Array:
     """Rotation matrix from a unit quaternion ``q_xyzw``; a non-unit one is refused."""
     q = np.asarray(q_xyzw, dtype=np.float64).reshape(-1)
     if q.shape != (4,) or not np.all(np.isfinite(q)):
@@ -110,32 +115,32 @@ def R_from_q_xyzw(q_xyzw, *, tol: float = 1e-6) -> np.ndarray:
     return Rotation.from_quat(q / n).as_matrix()
 
 
-def q_xyzw_from_R(R) -> np.ndarray:
+def q_xyzw_from_R(R: npt.ArrayLike) -> Array:
     """Unit quaternion ``q_xyzw`` (w >= 0) of rotation matrix ``R``."""
     q = Rotation.from_matrix(np.asarray(R, dtype=np.float64)).as_quat()
     return q if q[3] >= 0 else -q
 
 
-def pose_from_xi(xi) -> np.ndarray:
+def pose_from_xi(xi: npt.ArrayLike) -> Array:
     """4x4 from a 6-vector ``[t_x, t_y, t_z, r_x, r_y, r_z]`` (translation, rotation vector)."""
     xi = np.asarray(xi, dtype=np.float64).reshape(6)
     return make_transform(exp_so3(xi[3:]), xi[:3])
 
 
-def xi_from_pose(T) -> np.ndarray:
+def xi_from_pose(T: npt.ArrayLike) -> Array:
     """Inverse of :func:`pose_from_xi`."""
     T = np.asarray(T, dtype=np.float64)
     return np.concatenate([T[:3, 3], log_so3(T[:3, :3])])
 
 
-def boxplus(T_a_b, delta) -> np.ndarray:
+def boxplus(T_a_b: npt.ArrayLike, delta: npt.ArrayLike) -> Array:
     """Apply the perturbation ``delta`` = [dt, dtheta] (parent frame, REP 103 order)."""
     T_a_b = np.asarray(T_a_b, dtype=np.float64)
     delta = np.asarray(delta, dtype=np.float64).reshape(6)
     return make_transform(exp_so3(delta[3:]) @ T_a_b[:3, :3], T_a_b[:3, 3] + delta[:3])
 
 
-def boxminus(T_a_b, T0_a_b) -> np.ndarray:
+def boxminus(T_a_b: npt.ArrayLike, T0_a_b: npt.ArrayLike) -> Array:
     """The perturbation ``delta`` with ``boxplus(T0_a_b, delta) == T_a_b``."""
     T_a_b = np.asarray(T_a_b, dtype=np.float64)
     T0_a_b = np.asarray(T0_a_b, dtype=np.float64)
@@ -143,7 +148,7 @@ def boxminus(T_a_b, T0_a_b) -> np.ndarray:
     return np.concatenate([T_a_b[:3, 3] - T0_a_b[:3, 3], log_so3(dR)])
 
 
-def interpolate_pose(T0, T1, alpha: float) -> np.ndarray:
+def interpolate_pose(T0: npt.ArrayLike, T1: npt.ArrayLike, alpha: float) -> Array:
     """Pose at fraction ``alpha`` in [0, 1] from ``T0`` to ``T1``: SLERP and linear."""
     T0 = np.asarray(T0, dtype=np.float64)
     T1 = np.asarray(T1, dtype=np.float64)
@@ -153,7 +158,7 @@ def interpolate_pose(T0, T1, alpha: float) -> np.ndarray:
     return make_transform(R, t)
 
 
-def log_so3_fast(R) -> np.ndarray:
+def log_so3_fast(R: Array) -> Array:
     """:func:`log_so3` of one matrix by the axis-angle formula, a tenth of scipy's time per
     call (the globalizer's pose buffer; :func:`log_so3` near pi, where the formula loses
     digits). Equal to :func:`log_so3` to ~1e-12 rad, not to the bit: the simulation keeps
@@ -166,7 +171,7 @@ def log_so3_fast(R) -> np.ndarray:
     return w if s < 1e-300 else w * (th / s)
 
 
-def exp_so3_fast(v) -> np.ndarray:
+def exp_so3_fast(v: Array) -> Array:
     """:func:`exp_so3` of one rotation vector (Rodrigues), for the same hot path."""
     th = math.sqrt(v @ v)
     K = skew(v)
@@ -175,33 +180,33 @@ def exp_so3_fast(v) -> np.ndarray:
     return np.eye(3) + (math.sin(th) / th) * K + ((1.0 - math.cos(th)) / (th * th)) * (K @ K)
 
 
-def interpolate_pose_fast(T0, T1, alpha: float) -> np.ndarray:
+def interpolate_pose_fast(T0: Array, T1: Array, alpha: float) -> Array:
     """:func:`interpolate_pose` on :func:`log_so3_fast` / :func:`exp_so3_fast`."""
     dR = T1[:3, :3] @ T0[:3, :3].T
     R = exp_so3_fast(alpha * log_so3_fast(dR)) @ T0[:3, :3]
     return make_transform(R, (1.0 - alpha) * T0[:3, 3] + alpha * T1[:3, 3])
 
 
-def boxminus_fast(T_a_b, T0_a_b) -> np.ndarray:
+def boxminus_fast(T_a_b: Array, T0_a_b: Array) -> Array:
     """:func:`boxminus` on :func:`log_so3_fast`."""
     return np.concatenate([T_a_b[:3, 3] - T0_a_b[:3, 3],
                            log_so3_fast(T_a_b[:3, :3] @ T0_a_b[:3, :3].T)])
 
 
-def _compose_jacobians(T_a_b, T_b_c):
+def _compose_jacobians(T_a_b: Array, T_b_c: Array) -> tuple[Array, Array]:
     """Jacobians of ``T_a_c = T_a_b @ T_b_c`` w.r.t. the two perturbations (6x6 each)."""
-    R_ab, t_ab = T_a_b[:3, :3], T_a_b[:3, 3]
+    R_ab = T_a_b[:3, :3]
     t_bc = T_b_c[:3, 3]
     J1 = np.eye(6)
     J1[:3, 3:] = -skew(R_ab @ t_bc)
     J2 = np.zeros((6, 6))
     J2[:3, :3] = R_ab
     J2[3:, 3:] = R_ab
-    del t_ab
     return J1, J2
 
 
-def compose_covariance(T_a_b, cov_a_b, T_b_c, cov_b_c) -> tuple[np.ndarray, np.ndarray]:
+def compose_covariance(T_a_b: npt.ArrayLike, cov_a_b: npt.ArrayLike, T_b_c: npt.ArrayLike,
+                       cov_b_c: npt.ArrayLike) -> tuple[Array, Array]:
     """``T_a_c = T_a_b @ T_b_c`` with its 6x6 covariance (independent inputs, first order).
 
     Each covariance is of the parent-frame perturbation (see module docstring).
@@ -213,7 +218,7 @@ def compose_covariance(T_a_b, cov_a_b, T_b_c, cov_b_c) -> tuple[np.ndarray, np.n
     return T_a_b @ T_b_c, 0.5 * (cov + cov.T)
 
 
-def invert_covariance(T_a_b, cov_a_b) -> tuple[np.ndarray, np.ndarray]:
+def invert_covariance(T_a_b: npt.ArrayLike, cov_a_b: npt.ArrayLike) -> tuple[Array, Array]:
     """``T_b_a`` and its 6x6 covariance from ``T_a_b`` and its covariance (first order)."""
     T_a_b = np.asarray(T_a_b, dtype=np.float64)
     R = T_a_b[:3, :3]
@@ -227,7 +232,9 @@ def invert_covariance(T_a_b, cov_a_b) -> tuple[np.ndarray, np.ndarray]:
     return invert(T_a_b), 0.5 * (cov + cov.T)
 
 
-def point_covariance_from_pose(T_a_b, cov_a_b, points_b, cov_points_b=None) -> np.ndarray:
+def point_covariance_from_pose(T_a_b: npt.ArrayLike, cov_a_b: npt.ArrayLike,
+                               points_b: npt.ArrayLike,
+                               cov_points_b: npt.ArrayLike | None = None) -> Array:
     """(N, 3, 3) covariance of ``T_a_b @ p_b`` from the pose covariance (and points').
 
     ``points_b`` is (N, 3) in metres; ``cov_points_b`` an optional (N, 3, 3) or (3, 3).
@@ -243,7 +250,7 @@ def point_covariance_from_pose(T_a_b, cov_a_b, points_b, cov_points_b=None) -> n
     S[:, 1, 0], S[:, 1, 2] = p_rot[:, 2], -p_rot[:, 0]
     S[:, 2, 0], S[:, 2, 1] = -p_rot[:, 1], p_rot[:, 0]
     J = np.concatenate([np.broadcast_to(np.eye(3), S.shape), -S], axis=2)  # (N, 3, 6)
-    cov = J @ cov_a_b @ np.transpose(J, (0, 2, 1))
+    cov: Array = J @ cov_a_b @ np.transpose(J, (0, 2, 1))
     if cov_points_b is not None:
         C = np.asarray(cov_points_b, dtype=np.float64)
         cov = cov + R @ C @ R.T
