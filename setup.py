@@ -61,7 +61,9 @@ setup(
     ],
     extras_require={
         'ros': ROS_WHEELS,
-        'dev': ['pytest>=8', 'pytest-xdist>=3.5', 'ruff>=0.5', 'colcon-common-extensions>=0.3'],
+        'dev': ['pytest>=8', 'pytest-xdist>=3.5', 'pytest-timeout>=2.3', 'ruff>=0.5',
+                'mypy>=1.10', 'scipy-stubs', 'types-PyYAML', 'pre-commit>=3',
+                'colcon-common-extensions>=0.3'],
     },
     zip_safe=True,
     maintainer='lsmetro_ros developers',

@@ -1,4 +1,5 @@
-"""Test set-up: DDS on loopback, a ROS domain of each test worker's own, --runslow."""
+"""Test set-up: DDS on loopback, a ROS domain of each test worker's own, --runslow, and
+DDS only in tests marked ``ros``."""
 import os
 
 import pytest
@@ -11,7 +12,11 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 _base = int(os.environ.get('ROS_DOMAIN_ID', '61'))
 _worker = os.environ.get('PYTEST_XDIST_WORKER', 'gw0')
 _index = int(''.join(c for c in _worker if c.isdigit()) or 0)
-os.environ['ROS_DOMAIN_ID'] = str((3 * _base + 1 + _index) % 101)
+os.environ['ROS_DOMAIN_ID'] = _DOMAIN = str((3 * _base + 1 + _index) % 101)
+# A test that is not marked ``ros`` runs with this ROS_DOMAIN_ID, which rcl refuses ("not an
+# integral number"): a DDS test without the marker fails at once, in-process and in any
+# node it starts, instead of slipping into the unit tier (`-m "not ros"`).
+NOT_ROS = 'unset-in-tests-not-marked-ros'
 
 
 def pytest_addoption(parser):
@@ -33,9 +38,20 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(skip)
 
 
-def full_size() -> bool:
-    """True under `make test-full`: tests then use the paper-size runs."""
-    return os.environ.get('LSMETRO_FULL') == '1'
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    """Before the test's fixtures: its ROS domain, or none when it is not marked ``ros``."""
+    os.environ['ROS_DOMAIN_ID'] = _DOMAIN if item.get_closest_marker('ros') else NOT_ROS
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """Say what to do when a test not marked ``ros`` failed because it used DDS."""
+    outcome = yield
+    rep = outcome.get_result()
+    if rep.failed and 'ROS_DOMAIN_ID is not an integral number' in str(rep.longrepr):
+        rep.sections.append(('lsmetro conftest', f'{item.nodeid} uses DDS: mark it '
+                             '`@pytest.mark.ros` (pytest.ini)'))
 
 
 def pytest_sessionfinish(session, exitstatus):

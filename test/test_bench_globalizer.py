@@ -8,6 +8,8 @@ import sys
 
 import pytest
 
+pytestmark = pytest.mark.ros
+
 pytest.importorskip('rclpy')
 
 KEYS = ('points', 'core_points_per_s', 'numpy_baseline_points_per_s', 'memcpy_points_per_s',

@@ -1,16 +1,12 @@
 """Hole centres of key local features (RLSHS §5.5)."""
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _synth import random_pose
 
 from lsmetro_ros.core.features import fit_circle_2d, fit_hole, fit_holes
 from lsmetro_ros.core.se3 import transform_points
 from lsmetro_ros.errors import DegenerateError, InputError
-
-sys.path.insert(0, str(Path(__file__).parent))  # the synthetic helpers beside this file
-from test_calib_synth import random_pose  # noqa: E402
 
 
 def _patch(rng, *, hole_r=0.003, c=(0.001, -0.002), spacing=1e-4, sigma=1e-5, hole=True,

@@ -1,10 +1,9 @@
 """Hand-eye AX=B and AX=YB, and the i5IS sensor frames: Jacobians by finite differences,
 covariances against Monte Carlo scatter, bad input by name."""
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _synth import random_pose
 
 from lsmetro_ros.core.handeye import axyb_residual_jacobians, shah_axyb, solve_axb, solve_axyb
 from lsmetro_ros.core.igps_frame import (
@@ -15,9 +14,6 @@ from lsmetro_ros.core.igps_frame import (
 )
 from lsmetro_ros.core.se3 import boxminus, boxplus, check_transform, invert, pose_from_xi
 from lsmetro_ros.errors import DegenerateError, InputError
-
-sys.path.insert(0, str(Path(__file__).parent))  # the synthetic helpers beside this file
-from test_calib_synth import random_pose  # noqa: E402
 
 
 def _pairs(rng, n=8, X=None, Y=None):

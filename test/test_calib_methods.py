@@ -1,11 +1,11 @@
 """The calibration methods: the adjustment engine (Jacobians by finite differences,
 covariance by Monte Carlo), the MNCT run of the simulated cell end to end (reduced), the
 sphere identification with a symmetric target, and every bad input by name."""
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _synth import full_size, random_pose
+from scipy.stats import chi2
 
 from lsmetro_ros.core.calibration import (
     Adjustment,
@@ -18,9 +18,6 @@ from lsmetro_ros.core.calibration import (
 )
 from lsmetro_ros.core.se3 import boxminus, boxplus, invert, transform_points
 from lsmetro_ros.errors import DegenerateError, InputError
-
-sys.path.insert(0, str(Path(__file__).parent))  # the synthetic helpers beside this file
-from test_calib_synth import full_size, random_pose  # noqa: E402
 
 
 def _chain_problem(rng):
@@ -160,9 +157,15 @@ def test_mnct_methods_end_to_end(mnct_run, method):
         assert key in rep
     assert rep['method'] == method
     assert 0.003 < rep['calibration_error_mm']['mean'] < 0.1
-    # errors against truth: a few CRLB sigmas at most
-    assert rep['translation_error_mm'] < 5 * rep['crlb_sigma_translation_mm']
-    assert rep['crlb_ratio'] < 3.5
+    # errors against truth, in CRLB units. Every method is close to efficient here
+    # (docs/calibration.md, 20 seeds: crlb_ratio 0.92-1.04), so one seed's e^T CRLB^-1 e is
+    # about chi-square(6): below its 99.9 % point 22.46 (seed 3: 4.3, 3.8, 4.6 for
+    # conventional, rlshs-mnct, lsmetro; crlb_ratio 0.85, 0.79, 0.88).  The translation's
+    # |e|^2 / trace(CRLB_t) stays below chi-square(1)'s 99.9 % point 10.8 whatever the shape
+    # of CRLB_t (|e| / sigma < 3.3; seed 3: 1.08, 0.99, 0.96)
+    assert rep['mahalanobis_sq'] < chi2.ppf(0.999, 6), rep['mahalanobis_sq']
+    assert rep['crlb_ratio'] == pytest.approx(np.sqrt(rep['mahalanobis_sq'] / 6))
+    assert rep['translation_error_mm'] < 3.3 * rep['crlb_sigma_translation_mm']
     assert np.all(np.linalg.eigvalsh(r.cov) > 0)
 
 

@@ -1,11 +1,10 @@
 """RLSHS §3.3-3.4: virtual points, distance-constrained adjustment, three-point frame and
 the weighted Bursa-Wolf correction (Jacobians by finite differences, covariances by Monte
 Carlo, cross-check against the weighted registration)."""
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _synth import random_pose
 
 from lsmetro_ros.core.registration import weighted_rigid
 from lsmetro_ros.core.rlshs_calib import (
@@ -18,9 +17,6 @@ from lsmetro_ros.core.rlshs_calib import (
 )
 from lsmetro_ros.core.se3 import boxminus, transform_points
 from lsmetro_ros.errors import DegenerateError
-
-sys.path.insert(0, str(Path(__file__).parent))  # the synthetic helpers beside this file
-from test_calib_synth import random_pose  # noqa: E402
 
 # an MNCT-like layout (Table 1 of the paper, mm -> m)
 MNCT = 1e-3 * np.array([[-6.107, -17.248, -9.555], [-9.334, -6.339, -3.661],

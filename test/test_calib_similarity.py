@@ -1,17 +1,13 @@
 """Chen's 7-parameter similarity (eq. 1-7): model derivatives by finite differences,
 convergence from any start, agreement with Umeyama, covariance against scatter."""
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _synth import random_pose
 
 from lsmetro_ros.core.registration import umeyama
 from lsmetro_ros.core.similarity import chen_angles, chen_model, chen_rotation, chen_similarity
 from lsmetro_ros.errors import DegenerateError
-
-sys.path.insert(0, str(Path(__file__).parent))  # the synthetic helpers beside this file
-from test_calib_synth import random_pose  # noqa: E402
 
 
 def test_angles_round_trip():

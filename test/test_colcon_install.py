@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = [pytest.mark.integration, pytest.mark.timeout(900)]
+
 ROOT = Path(__file__).resolve().parents[1]
 NODES = ('laser_tracker', 'igps', 'scanner', 'agv_robot', 'sim_clock', 'recorder',
          'globalizer', 'player', 'relay', 'field_builder', 'feature_node')

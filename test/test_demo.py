@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.integration, pytest.mark.timeout(1800)]
 
 
 def test_demo_end_to_end_and_rerun_over_old_output(tmp_path):

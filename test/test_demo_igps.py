@@ -11,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.integration, pytest.mark.timeout(1800)]
 
 
 def _demo(out, *extra, timeout=900):

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import full_size
+from _synth import full_size
 
 from lsmetro_ros.core import fieldbuild as fb
 from lsmetro_ros.core import network as nw

@@ -1,7 +1,7 @@
 """The network adjustment core (issue 4): Jacobians, covariance, datum, quality, outliers."""
 import numpy as np
 import pytest
-from conftest import full_size
+from _synth import full_size
 
 from lsmetro_ros.core import network as nw
 from lsmetro_ros.core.network_synth import make_network

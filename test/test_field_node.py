@@ -1,9 +1,9 @@
 """field_builder through real DDS: from a bag and from live measurements, latched results."""
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _dds import spin_until
 
 pytestmark = pytest.mark.ros
 
@@ -11,10 +11,7 @@ GOLDEN = Path(__file__).resolve().parents[1] / 'bags' / 'rlshs-field'
 
 
 def _spin_until(ex, cond, timeout=90.0):
-    t0 = time.monotonic()
-    while not cond():
-        ex.spin_once(timeout_sec=0.05)
-        assert time.monotonic() - t0 < timeout, 'timed out'
+    assert spin_until(ex, cond, timeout), 'timed out'
 
 
 def _subscribe(io, got):

@@ -12,15 +12,11 @@ central 99.8 % interval of chi-square(3K) and no single one above the 99.99 % qu
 A calibration off by 0.2 mm and 0.3 mrad (about 3 sigma of the pose noise at the sphere)
 must fail that same check.
 """
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _synth import full_size
 from scipy.stats import chi2
-
-sys.path.insert(0, str(Path(__file__).parent))
-from conftest import full_size  # noqa: E402
 
 from lsmetro_ros.bench.globalizer import cloud_cdr
 from lsmetro_ros.core import globalize as G

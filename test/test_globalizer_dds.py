@@ -5,52 +5,23 @@ process publishes clouds and poses and watches /global/points and /diagnostics.
 """
 import os
 import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
+from _dds import T_ICS_SCANNER, T_WORLD_TRACKER
+from _dds import start_globalizer as _start
+from _dds import write_files as _write_files
+
+pytestmark = pytest.mark.ros
 
 rclpy = pytest.importorskip('rclpy')
 
 from lsmetro_ros.core import globalize as G  # noqa: E402
 from lsmetro_ros.core.se3 import make_transform, q_xyzw_from_R  # noqa: E402
-from lsmetro_ros.io.extrinsics import (  # noqa: E402
-    Calibration,
-    Field,
-    Station,
-    write_calibration,
-    write_field,
-)
+from lsmetro_ros.io.extrinsics import Calibration, write_calibration  # noqa: E402
 
 NS = 1_000_000_000
-T_WORLD_TRACKER = make_transform(np.eye(3), [10.0, 0.0, 0.0])
-T_ICS_SCANNER = make_transform(np.eye(3), [0.0, 0.0, 0.1])
-
-
-def _write_files(d, *, dz=0.1):
-    calib, field = d / 'calib.yaml', d / 'field.yaml'
-    write_calibration(calib, Calibration(make_transform(np.eye(3), [0, 0, dz]),
-                                         np.eye(6) * 1e-12, method='test'))
-    write_field(field, Field({'tracker_1': Station('tracker_1', T_WORLD_TRACKER,
-                                                   np.eye(6) * 1e-12)}, method='test'))
-    return calib, field
-
-
-def _env():
-    env = dict(os.environ)
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    return env
-
-
-def _start(calib, field, *extra):
-    cmd = [sys.executable, '-m', 'lsmetro_ros.nodes.globalizer', '--ros-args',
-           '-p', f'calibration_file:={calib}', '-p', f'field_file:={field}',
-           '-p', 'use_sim_time:=false', '-p', 'diagnostics_period_s:=0.2',
-           '-p', 'max_wait_s:=0.5', '-p', 'reload_check_period_s:=0.2',
-           '-p', 'max_pose_gap_s:=0.1', *extra]
-    return subprocess.Popen(cmd, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
 
 
 class Harness:

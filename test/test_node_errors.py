@@ -4,6 +4,8 @@ import sys
 
 import pytest
 
+pytestmark = pytest.mark.ros
+
 
 @pytest.mark.parametrize('node, params, match', [
     ('laser_tracker', ['-p', 'scenario:=no-such-cell'], "no scenario 'no-such-cell'"),

@@ -6,7 +6,11 @@ import sys
 import time
 
 import pytest
-from test_globalizer_dds import _env, _start, _write_files
+from _dds import env as _env
+from _dds import start_globalizer as _start
+from _dds import write_files as _write_files
+
+pytestmark = [pytest.mark.ros, pytest.mark.integration]
 
 
 @pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])

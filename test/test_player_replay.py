@@ -19,6 +19,8 @@ from lsmetro_ros.io.extrinsics import (
     write_field,
 )
 
+pytestmark = pytest.mark.ros
+
 NS = 1_000_000_000
 T0 = 5 * NS
 T_WORLD_TRACKER = pose_from_xi([12.0, -1.0, 0.5, 0.0, 0.0, 0.7])

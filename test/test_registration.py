@@ -1,10 +1,9 @@
 """Closed-form and covariance-weighted registration: Horn = Umeyama, Jacobian by finite
 differences, covariance against Monte Carlo scatter, CRLB efficiency, bad input."""
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _synth import random_pose
 
 from lsmetro_ros.core.registration import (
     horn,
@@ -16,9 +15,6 @@ from lsmetro_ros.core.registration import (
 )
 from lsmetro_ros.core.se3 import boxminus, boxplus, transform_points
 from lsmetro_ros.errors import DegenerateError, InputError
-
-sys.path.insert(0, str(Path(__file__).parent))  # the synthetic helpers beside this file
-from test_calib_synth import random_pose  # noqa: E402
 
 
 @pytest.mark.parametrize('with_scale', [False, True])

@@ -33,8 +33,13 @@ def test_chen_lengths_and_budget_computed():
     assert np.mean(e4) > 2.0 * np.mean(e1)
     # seed 2's tracker survey and self-positioning (its scans replaced by seed 1's: fast)
     r2 = chen.run_seed(2, cfg, quick=True, fits=r1['fits'])
-    assert r2['lsmetro']['AD'] != r1['lsmetro']['AD']
-    assert r2['scanner_only']['AD'] != r1['scanner_only']['AD']
+    # the combined length moves by more than rounding (seed 1 vs 2: 0.86 um) and both stay
+    # within 5 um of the true length (0.63, 0.23 um off); the scanner-only chain moves by
+    # far more (1.6 mm: seed 2's self-positioning on seed 1's scans)
+    ad = r1['true']['AD']
+    assert abs(r2['lsmetro']['AD'] - r1['lsmetro']['AD']) > 1e-7
+    assert abs(r1['lsmetro']['AD'] - ad) < 5e-6 and abs(r2['lsmetro']['AD'] - ad) < 5e-6
+    assert abs(r2['scanner_only']['AD'] - r1['scanner_only']['AD']) > 1e-6
 
 
 def test_chen_ring_gauge_rows_computed(tmp_path):
@@ -47,10 +52,13 @@ def test_chen_ring_gauge_rows_computed(tmp_path):
     so, co = rows[f'{chen.RING_METRIC}, scanner only'], rows[f'{chen.RING_METRIC}, combined']
     assert so.paper_method > 0 and co.paper_method > 0 and co.lsmetro > 0
     g2 = chen.ring_seed(2, cfg, quick=True, cache=g1['cache'])
-    assert g2['lsmetro']['diameter'] != g1['lsmetro']['diameter']
+    # another seed moves the diameter by more than rounding (seed 1 vs 2: 0.86 um); 4x the
+    # self-positioning noise moves it by ~20 um, scanner only and combined alike (within-
+    # station chains): the moves stay > 5 um
+    assert abs(g2['lsmetro']['diameter'] - g1['lsmetro']['diameter']) > 1e-7
     g4 = chen.ring_seed(1, cfg, quick=True, selfpos_scale=4.0, cache=g1['cache'])
-    assert g4['scanner_only']['diameter'] != g1['scanner_only']['diameter']
-    assert g4['lsmetro']['diameter'] != g1['lsmetro']['diameter']   # within-station chains
+    assert abs(g4['scanner_only']['diameter'] - g1['scanner_only']['diameter']) > 5e-6
+    assert abs(g4['lsmetro']['diameter'] - g1['lsmetro']['diameter']) > 5e-6
     # a ring 0.5 mm smaller (the nominal kept for the crop): the fit follows the geometry
     src = (cm.CONFIG_DIR.parent / 'scenarios' / 'chen-ring.yaml').read_text()
     assert 'diameter_m: 0.500125' in src
@@ -68,9 +76,13 @@ def test_igps_alignment_rows_computed_and_seed_dependent():
     ra = {r.metric: r for r in igps.rows_from_runs([a])}
     rb = {r.metric: r for r in igps.rows_from_runs([b])}
     m = 'Table 1 alignment error 3D, mean'
-    assert 0.01 < ra[m].lsmetro < 0.15 and ra[m].lsmetro != rb[m].lsmetro
+    # seed 2 moves the alignment error by more than rounding (0.0549 vs 0.0555 mm)
+    assert 0.01 < ra[m].lsmetro < 0.15 and abs(ra[m].lsmetro - rb[m].lsmetro) > 1e-4
+    # the quick form's calibration run has 2 viewpoints, fewer than M-A needs: the row must
+    # say so (M-A, M-B and lsmetro on the full igps-cal run: test_calib_igps.py)
     t2 = ra['Table 2 (Experiment I) M-A error avg']
-    assert (t2.paper_method or 0) > 0 or t2.note.startswith('not available:')
+    assert t2.paper_method is None and t2.lsmetro is None
+    assert t2.note.startswith('not available:') and 'need >= 3' in t2.note, t2.note
     z = a['alignment']['lsmetro']['e3d'] / a['alignment']['lsmetro']['sigma3d']
     assert 0.5 < np.mean(z) < 3.0          # chi(3) has mean 1.6
     t4 = ra['Table 4 (Experiment II) chain floor (true T_ics_scanner) error avg']

@@ -28,9 +28,11 @@ def test_report_files_and_row_schema(reproduced):
               'error_map.png', 'normalised_errors.png', 'table6.png'):
         assert (out / f).is_file(), f
     assert all(KEYS <= set(r) for r in res['rows'])
+    # the reduced form computes every row (Fig. 11 too, from its quick MNCT run): a row
+    # that says "not available" here is a broken step, not a missing input
     for r in res['rows']:
-        computed = r['paper_method'] is not None or r['lsmetro'] is not None
-        assert computed or r['note'].startswith('not available:'), r
+        assert r['paper_method'] is not None or r['lsmetro'] is not None, r
+        assert not (r.get('note') or '').startswith('not available'), r
     t7 = _row(res, 'Table 7 SSE MPE, over 14 m (D1 and D2)')
     assert t7['paper_value'] == 0.117 and 0 < t7['lsmetro'] < 0.3 and t7['crlb'] > 0
     f11 = _row(res, 'Fig. 11 mean calibration error, rlshs-mnct, position 1')
@@ -44,9 +46,14 @@ def test_another_seed_gives_other_numbers(reproduced):
     _, res = reproduced
     run = rlshs.run_seed(2, cm.load_config('rlshs'), quick=True, calibrate=False)
     rows = {r.metric: r for r in rlshs.rows_from_runs([run])}
+    # seed 2 draws other errors from the same distribution: the values move by more than
+    # rounding (> 1 um; seed 1 vs 2: 30.3 vs 32.4 um best-fit transfer ME, 38.5 vs 21.7 um
+    # SSE ME) but stay the same size (within 3x of each other)
     for m in ('Table 6 transfer error ME, best-fit (SpatialAnalyzer)',
               'Table 7 SSE ME, over 14 m (D1 and D2)'):
-        assert rows[m].lsmetro != _row(res, m)['lsmetro'], m
+        for col in ('paper_method', 'lsmetro'):
+            a, b = getattr(rows[m], col), _row(res, m)[col]
+            assert abs(a - b) > 1e-3 and 1 / 3 < a / b < 3, (m, col, a, b)
     assert rows['Fig. 11 mean calibration error, rlshs-mnct, position 1'].note.startswith(
         'not available:')
 

@@ -7,6 +7,9 @@ import sys
 import textwrap
 
 import pytest
+from _dds import env as _env
+
+pytestmark = pytest.mark.ros
 
 pytest.importorskip('rclpy')
 
@@ -34,8 +37,6 @@ SUBSCRIBER = textwrap.dedent('''
 ''')
 
 
-def _env():
-    return dict(os.environ, PYTHONUNBUFFERED='1')
 
 
 def _write_graph(path, nodes_yaml):

@@ -11,6 +11,8 @@ from lsmetro_ros.io import messages as M
 from lsmetro_ros.io.extrinsics import read_calibration, read_field
 from lsmetro_ros.io.fileio import load_yaml
 
+pytestmark = pytest.mark.ros
+
 pytest.importorskip('rclpy')
 
 SCENARIO = 'rlshs-mnct'

@@ -1,19 +1,16 @@
 """nodes/_serialized: the buffer handed to rcl arrives byte for byte, from bytes, bytearray
 and numpy buffers alike; the in-place take gives the same bytes as rclpy's raw take (as a
 memoryview that outlives the next take); the rclpy fallback gives the same message."""
-import time
 
 import numpy as np
 import pytest
+from _dds import spin_until as _spin_until
+
+pytestmark = pytest.mark.ros
 
 pytest.importorskip('rclpy')
 
 
-def _spin_until(ex, cond, timeout=20.0):
-    end = time.monotonic() + timeout
-    while not cond() and time.monotonic() < end:
-        ex.spin_once(timeout_sec=0.05)
-    return cond()
 
 
 def test_serialized_publish_arrives_byte_for_byte(monkeypatch):

@@ -1,10 +1,9 @@
 """Sphere centres: Jacobian, covariance against scatter, the RLSHS §3.2 chain against its
 CRLB with a background plane and 5 % outliers, and each bad input by name."""
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _synth import ball_scan, full_size, ray_noise_crlb
 
 from lsmetro_ros.core.sphere_fit import (
     fit_probed_sphere,
@@ -14,9 +13,6 @@ from lsmetro_ros.core.sphere_fit import (
     sphere_jacobian,
 )
 from lsmetro_ros.errors import DegenerateError, InputError
-
-sys.path.insert(0, str(Path(__file__).parent))  # the synthetic helpers beside this file
-from test_calib_synth import ball_scan, full_size, ray_noise_crlb  # noqa: E402
 
 R = 0.00635  # 0.5 in ball, m
 

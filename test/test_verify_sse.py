@@ -2,6 +2,7 @@
 caught by the chi-square test (so the test can fail)."""
 import numpy as np
 import pytest
+from scipy.stats import chi2
 
 from lsmetro_ros.sim.cell import Cell
 from lsmetro_ros.verify import centres as ce
@@ -38,10 +39,14 @@ def test_sse_rows_sigmas_and_consistency(run):
     # one pose shot per scan is noisier than the fused shots of the resting scanner
     n = _sse(run, mode='nearest')
     assert np.mean(n.sigmas_m) > 1.3 * np.mean(o.sigmas_m)
-    # the sphere errors against truth agree with their predicted covariance (3 dof each)
+    # the sphere errors against truth agree with their predicted covariance (3 dof each):
+    # their sum is a chi-square on 3K dof, tested two-sided at 0.1 % each side (seed 5:
+    # 39.7 on 36 dof; a covariance off by 2x in variance falls outside [15.3, 68.0])
     z2 = [e @ np.linalg.solve(o.cov_centres[3 * k:3 * k + 3, 3 * k:3 * k + 3], e)
           for k, e in enumerate(o.sphere_errors)]
-    assert 0.2 < np.mean(z2) / 3 < 3.0
+    dof = 3 * len(z2)
+    assert len(z2) >= 10
+    assert chi2.ppf(0.001, dof) < np.sum(z2) < chi2.ppf(0.999, dof), (np.sum(z2), dof)
 
 
 def test_understated_pose_covariance_fails_the_chi2(run):
