@@ -69,6 +69,12 @@ def run(args) -> int:
 
     say = progress_printer(args.quiet)
     name = args.verify_test
+    if args.json:
+        from lsmetro_ros.io.outputs import check_files
+
+        check_files(args.json, inputs=(args.bag, getattr(args, 'field', None),
+                                       getattr(args, 'calib', None)),
+                    option='--json')
     if name == 'sse':
         res = ac.sse_test(bag=args.bag, scenario=args.scenario, seed=args.seed,
                           field_file=args.field, calib_file=args.calib,
@@ -80,12 +86,12 @@ def run(args) -> int:
                                method=args.method, config=args.config or 'rlshs',
                                mpe_limit_mm=args.mpe, progress=say)
     elif name == 'lengths':
-        from lsmetro_ros.verify import chen
+        from lsmetro_ros.reproduce import chen
         res = chen.lengths_test(bag=args.bag, scenario=args.scenario, seed=args.seed,
                                 config=args.config or 'chen', mpe_limit_mm=args.mpe,
                                 progress=say)
     else:
-        from lsmetro_ros.verify import igps
+        from lsmetro_ros.reproduce import igps
         res = igps.igps_test(bag=args.bag, scenario=args.scenario, seed=args.seed,
                              config=args.config or 'igps', mpe_limit_mm=args.mpe, progress=say)
     print(format_result(res))

@@ -8,7 +8,6 @@ method, ours with the project's method (``lsmetro``) and the CRLB where one appl
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,10 +16,15 @@ from typing import Any
 import numpy as np
 
 from lsmetro_ros.core.plain import to_plain as _plain
-from lsmetro_ros.errors import FileFormatError, InputError
-from lsmetro_ros.sim.scenario import config_dir
+from lsmetro_ros.errors import InputError
+from lsmetro_ros.io import topics as tp
+from lsmetro_ros.paths import config_dir
 
 CONFIG_DIR = config_dir() / 'verify'
+
+#: the commands whose report folders these are (io/outputs.py: each reuses only its own)
+REPRODUCE_COMMAND = 'lsmetro reproduce'
+DEMO_COMMAND = 'lsmetro demo'
 
 
 @dataclass
@@ -62,36 +66,16 @@ def missing(paper: str, metric: str, paper_value, what: str, unit: str = 'mm') -
     return Row(paper, metric, paper_value, None, None, None, unit, f'not available: {what}')
 
 
-def available(module: str) -> bool:
-    """Whether ``lsmetro_ros.<module>`` exists in this tree (pieces land at different times)."""
-    try:
-        return importlib.util.find_spec(f'lsmetro_ros.{module}') is not None
-    except ModuleNotFoundError:
-        return False
-
-
-def scenario_available(name: str) -> bool:
-    from lsmetro_ros.sim.scenario import load_scenario
-    try:
-        load_scenario(name)
-        return True
-    except Exception:  # noqa: BLE001 - any failure means "not usable here"
-        return False
-
-
 def load_config(name_or_path: str) -> dict[str, Any]:
     """A verification config: ``config/verify/<name>.yaml`` or a path."""
-    from lsmetro_ros.io.fileio import load_yaml
+    from lsmetro_ros.io.configs import load_verify_config
 
     p = Path(name_or_path)
     if not p.suffix:
         p = CONFIG_DIR / f'{name_or_path}.yaml'
     if not p.is_file():
         raise InputError('config', f'a file in {CONFIG_DIR} or a path', str(name_or_path))
-    data = load_yaml(p)
-    if not isinstance(data, dict) or data.get('format') != 'lsmetro-verify':
-        raise FileFormatError(p, "a mapping with format: lsmetro-verify", 'format')
-    return data
+    return load_verify_config(p)   # unknown keys and wrong types refused by key path
 
 
 def progress_printer(quiet: bool = False):
@@ -148,7 +132,7 @@ def reduced_scenario(scenario, *, stations: int | None = None, viewpoints: int |
 def tracker_rows(events):
     from lsmetro_ros.core import fieldbuild as fb
     return fb.rows_from_payloads([_payload(e) for e in events
-                                  if _topic(e) == '/tracker/measurements'])
+                                  if _topic(e) == tp.TRACKER_MEASUREMENTS])
 
 
 def _topic(e):
