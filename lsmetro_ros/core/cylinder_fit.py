@@ -86,7 +86,7 @@ def fit_cylinder(points, *, axis0, centre0, radius0: float, n_sigma: float = 3.0
         keep = new
     r_all = resid(x, q)
     rin = r_all[keep]
-    J = sol.jac
+    J = np.asarray(sol.jac)     # dense: least_squares with its default 2-point jac
     sig = float(np.sqrt(np.sum(rin ** 2) / max(len(rin) - 5, 1)))
     try:
         cov = np.linalg.inv(J.T @ J) * sig ** 2

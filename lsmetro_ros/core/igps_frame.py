@@ -33,7 +33,7 @@ def frame_from_3_points(A, B, C, *, min_angle_deg: float = 5.0) -> np.ndarray:
     s = np.linalg.norm(z) / (np.linalg.norm(ab) * np.linalg.norm(ac))
     if s < np.sin(np.radians(min_angle_deg)):
         raise DegenerateError(f'sensor frame: points A, B, C are collinear '
-                              f'(angle {np.degrees(np.arcsin(min(s, 1.0))):.3g} deg)')
+                              f'(angle {np.degrees(np.arcsin(min(float(s), 1.0))):.3g} deg)')
     z /= np.linalg.norm(z)
     x = ab / np.linalg.norm(ab)
     y = np.cross(z, x)
@@ -52,7 +52,7 @@ def frame_from_4_points(A, B, C, D, *, min_angle_deg: float = 5.0,
     s = np.linalg.norm(cr) / (n1 * n2)
     if s < np.sin(np.radians(min_angle_deg)):
         raise DegenerateError(f'sensor frame: lines AB and CD are parallel '
-                              f'(angle {np.degrees(np.arcsin(min(s, 1.0))):.3g} deg)')
+                              f'(angle {np.degrees(np.arcsin(min(float(s), 1.0))):.3g} deg)')
     # closest points P = A + a v2 (line AB), Q = C + c v1 (line CD)
     w0 = A - C
     M = np.array([[v2 @ v2, -(v2 @ v1)], [v2 @ v1, -(v1 @ v1)]])

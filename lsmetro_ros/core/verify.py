@@ -108,8 +108,8 @@ def propagate_chain(points_local, cov_local, chains: Sequence[Sequence[ChainLink
     for i, chain in enumerate(chains):
         # inner parts q_k = T_{k+1} ... T_m p, outer rotations A_k = R_1 ... R_{k-1}
         Ts = [np.asarray(lk.T, dtype=np.float64) for lk in chain]
-        q = [None] * len(Ts)
         x = p[i].copy()
+        q = [x] * len(Ts)       # q[k]: the point in link k's child frame, filled below
         for k in range(len(Ts) - 1, -1, -1):
             q[k] = x
             x = Ts[k][:3, :3] @ x + Ts[k][:3, 3]
