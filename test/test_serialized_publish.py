@@ -3,19 +3,13 @@ and numpy buffers alike; the in-place take gives the same bytes as rclpy's raw t
 memoryview that outlives the next take); the rclpy fallback gives the same message; on
 rclpy/rcl/rcutils versions other than the tested ones the nodes take the fallback, say so
 in one log line, and still relay every message byte for byte."""
-import time
-
 import numpy as np
 import pytest
+from _dds import spin_until as _spin_until
+
+pytestmark = pytest.mark.ros
 
 pytest.importorskip('rclpy')
-
-
-def _spin_until(ex, cond, timeout=20.0):
-    end = time.monotonic() + timeout
-    while not cond() and time.monotonic() < end:
-        ex.spin_once(timeout_sec=0.05)
-    return cond()
 
 
 def test_serialized_publish_arrives_byte_for_byte(monkeypatch):

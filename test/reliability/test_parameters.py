@@ -21,6 +21,8 @@ from lsmetro_ros.errors import InputError  # noqa: E402
 from lsmetro_ros.nodes import _common as C  # noqa: E402
 from lsmetro_ros.nodes import _describe as D  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
 ROOT = Path(__file__).resolve().parents[2]
 BAG = ROOT / 'bags' / 'chen-lengths'
 
