@@ -52,11 +52,34 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
-from lsmetro_ros.errors import InputError
+from lsmetro_ros.errors import LsmetroError
 from lsmetro_ros.io.messages import message_class
 from lsmetro_ros.nodes import _common as C
 
 _NS = 1_000_000_000
+
+
+PARAMS = {
+    'output': C.Param('bag', 'bag directory to create (must not exist)', read_only=True),
+    'topics': C.Param(Parameter.Type.STRING_ARRAY, 'topics to record; empty = every topic '
+                      'discovered', read_only=True),
+    'exclude': C.Param(['/rosout', '/parameter_events'], 'topics never recorded',
+                       read_only=True),
+    'timestamp': C.Param('header', "bag time of a message: 'header' = its header.stamp "
+                         "(receive time for headerless types), 'receive' = the receive time",
+                         read_only=True, choices=('header', 'receive')),
+    'depth': C.Param(10 * C.MEASUREMENT_DEPTH, 'subscription queue depth (deeper than the '
+                     "publishers' keep-last backlog, so a late flush fits)", '[1, 1000000]',
+                     read_only=True),
+    'discovery_period': C.Param(0.5, 'how often new topics are looked for (wall s)',
+                                '[0.01, 3600]', read_only=True),
+    'compression': C.Param('zstd', 'MCAP chunk compression', read_only=True,
+                           choices=('zstd', 'none')),
+    'flush_period_s': C.Param(1.0, 'at most this much of the recording (wall s) is lost when '
+                              'the recorder is killed', '[0.01, 3600]', read_only=True),
+    'drain_timeout_s': C.Param(10.0, 'how long the drain after a signal waits for the '
+                               'publishers (wall s)', '[0, 3600]', read_only=True),
+}
 
 
 class RecorderNode(Node):
@@ -67,15 +90,7 @@ class RecorderNode(Node):
         from lsmetro_ros.io.bag import BagWriter, typestore
 
         C.use_sim_time_by_default(self)
-        p = C.declare_params(self, {
-            'output': 'bag', 'topics': Parameter.Type.STRING_ARRAY,
-            'exclude': ['/rosout', '/parameter_events'], 'timestamp': 'header',
-            'depth': 10 * C.MEASUREMENT_DEPTH, 'discovery_period': 0.5, 'compression': 'zstd',
-            'flush_period_s': 1.0, 'drain_timeout_s': 10.0,
-        })
-        if p['timestamp'] not in ('header', 'receive'):
-            raise InputError('recorder parameter timestamp', "'header' or 'receive'",
-                             repr(p['timestamp']))
+        p = C.declare_params(self, PARAMS)
         self.wanted = set(p['topics'] or [])
         self.exclude = set(p['exclude'] or [])
         self.use_header = p['timestamp'] == 'header'
@@ -299,7 +314,8 @@ def _starts_with_stamp(ts, msgtype: str) -> bool:
 
 
 def main(args=None) -> int:
-    """Spin until SIGINT/SIGTERM, then drain what DDS still holds for us and close the bag.
+    """Spin until SIGINT/SIGTERM, then drain what DDS still holds for us and close the bag;
+    returns the exit code (1, after one ``error:`` line, when the recorder cannot start).
 
     rclpy's own signal handlers are off here: on a signal the context would be shut down at
     once and the messages still queued for the recorder would be lost.  A recorder that
@@ -311,8 +327,9 @@ def main(args=None) -> int:
 
     from rclpy.signals import SignalHandlerOptions
 
-    from lsmetro_ros.errors import LsmetroError
+    from lsmetro_ros.nodes import _dds
 
+    _dds.prepare('recorder')    # transport profile, security, allocator: before rclpy.init
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = []
 
