@@ -43,7 +43,7 @@ class SecurityUnavailable(LsmetroError):
 
 def profile_path() -> Path | None:
     """The package's Fast DDS profile (config/dds/), installed or in the source tree."""
-    from lsmetro_ros.sim.scenario import config_dir
+    from lsmetro_ros.paths import config_dir
 
     path = config_dir() / 'dds' / PROFILE
     return path if path.is_file() else None
