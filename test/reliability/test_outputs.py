@@ -190,18 +190,8 @@ def test_globalize_failing_half_way_leaves_no_bag(tmp_path, monkeypatch, capsys)
     assert 'ends early (injected)' in capsys.readouterr().err
     assert not out.exists()
     _no_partials(tmp_path)
-    # and it works when nothing fails (the staging is renamed into place)
-    monkeypatch.undo()
-    assert main(['globalize', str(bag), '--calib', str(bag / 'calibration_true.yaml'),
-                 '--field', str(bag / 'field_true.yaml'), '--out', str(out)]) == 0
-    from lsmetro_ros.io.bag import bag_info
-
-    info = bag_info(out)
-    assert info['topics']['/global/points']['count'] > 0
-    assert [p.name for p in out.glob('*.mcap')] == ['glob.mcap']   # named after its folder
-    rep = json.loads((out / 'globalize.json').read_text())
-    assert rep['output'] == str(out)
-    _no_partials(tmp_path)
+    # (the success path, staging renamed into place: test_player_replay's offline
+    # globalize and test_demo read the bag at --out)
 
 
 def test_simulate_failing_half_way_leaves_no_bag(tmp_path, monkeypatch, capsys):
@@ -246,6 +236,7 @@ def test_simulate_force_keeps_foreign_files(tmp_path, monkeypatch):
             return {'frames': {}}
 
     def ok(cell, out, **kw):
+        assert out.name == 'bag'        # staged under the target's name (the MCAP's name)
         out.mkdir()
         (out / 'metadata.yaml').write_text('rosbag2_bagfile_information: {}\n')
         (out / 'run.mcap').write_bytes(b'mcap')
