@@ -255,8 +255,8 @@ def _dds_run(kind: str, args, tmp: Path, env: dict, watch=None, *, rate: float |
     """One publisher -> ``kind`` node -> subscriber run; ``watch(procs)`` (optional) is
     called with the three processes [node, subscriber, publisher] once they are started.
     ``node_params``: more ``-p`` parameters of the globalizer; ``linger``: how long the
-    subscriber waits for the node's counters to stay unchanged at the end; ``idle``: how
-    long after the last cloud it stops."""
+    subscriber waits for the relay's end (the globalizer's: until it has settled every
+    announced scan); ``idle``: how long after the last cloud it stops receiving."""
     rate = args.rate if rate is None else rate
     clouds = args.clouds if clouds is None else clouds
     calib, field, _ = _write_extrinsics(tmp)
@@ -297,7 +297,7 @@ def _dds_run(kind: str, args, tmp: Path, env: dict, watch=None, *, rate: float |
         if watch is not None:
             watch(procs)
         try:
-            procs[1].wait(timeout=args.timeout + 30)
+            procs[1].wait(timeout=args.timeout + linger + 90)   # receive, then settle
         except subprocess.TimeoutExpired:
             pass
         pub_err = ''
@@ -371,10 +371,8 @@ def _overload_run(args, env: dict, first: dict) -> dict:
     print(f'bench globalizer: overload run, {args.overload_clouds} clouds at {rate:.1f} Hz '
           f'({args.overload} x {capacity_hz:.1f} Hz)', file=sys.stderr)
     with tempfile.TemporaryDirectory(prefix='lsmetro_bench_') as d:
-        # linger past 2 max_wait_s (4 s): the node counts a cloud announced on
-        # /scanner/info and never received as lost after that long
         res = _dds_run('globalizer', args, Path(d), env, rate=rate,
-                       clouds=args.overload_clouds, linger=6.0)
+                       clouds=args.overload_clouds, linger=2.0)
     acc = accounting(int(res['published'] or 0), res.get('diagnostics', {}))
     return {'factor': args.overload, 'capacity_hz_estimate': capacity_hz, 'rate_hz': rate,
             'received_by_subscriber': len(res['receive_ns']), **acc}
@@ -457,9 +455,13 @@ def _pub_main(a) -> int:
         info_pub = node.create_publisher(String, '/scanner/info', C.qos_subscriber(100))
         msg = cloud_cdr(make_cloud(a.points), stamp_ns=0)
         t_end = time.monotonic() + a.timeout
-        # wait for the whole chain: the middle node and the final subscriber
+        # wait for the whole chain: the middle node and the final subscriber, and (the
+        # globalizer) its pose and info subscriptions: a pose or announcement published
+        # before they match is gone (volatile), and the accounting would miss the scan
+        side = (pose_pub, info_pub) if a.topic == '/global/points' else ()
         while time.monotonic() < t_end and not (
                 cloud_pub.get_subscription_count() >= 1
+                and all(p.get_subscription_count() >= 1 for p in side)
                 and node.count_publishers(a.topic) >= 1 and node.count_subscribers(a.topic) >= 1):
             rclpy.spin_once(node, timeout_sec=0.05)
         time.sleep(1.0)
@@ -546,18 +548,21 @@ def _sub_main(a) -> int:
                 last = len(recv)
                 idle_end = time.monotonic() + a.idle + 2.0 / a.rate
     finally:
-        # the globalizer's last diagnostics (1 s period): until its cloud counters have not
-        # changed for `linger` s (a node still working off a backlog, or counting the lost
-        # clouds, changes them), at most 30 s more
-        def total():
-            return sum(int(float(v)) for k, v in diag.items()
-                       if k == 'published' or k.startswith('dropped_'))
-        t_end = time.monotonic() + a.linger + 30.0
-        last_total, quiet_since = total(), time.monotonic()
-        while time.monotonic() < t_end and time.monotonic() - quiet_since < a.linger:
+        # the globalizer's last diagnostics (1 s period): once it has taken every
+        # announcement (/scanner/info) and settled each (no cloud waiting for its pose,
+        # none announced and not yet counted), at most 60 s more; the relay: `linger` s
+        def settled():
+            n = {k: int(float(v)) for k, v in diag.items()
+                 if k in ('announced', 'info_gaps', 'announced_waiting', 'pending')}
+            return (n.get('announced', 0) + n.get('info_gaps', 0) >= a.clouds
+                    and n.get('announced_waiting', 1) == 0 and n.get('pending', 1) == 0)
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < a.linger + 60.0 and not (
+                settled() or (not diag and time.monotonic() - t0 > a.linger)):
             ex.spin_once(timeout_sec=0.1)
-            if total() != last_total:
-                last_total, quiet_since = total(), time.monotonic()
+        t1 = time.monotonic() + 1.2     # one more status, counted after the settling
+        while time.monotonic() < t1:
+            ex.spin_once(timeout_sec=0.1)
         Path(a.result).write_text(json.dumps({'receive_ns': recv, 'latency_ns': lat,
                                               'bytes': sizes, 'diagnostics': diag,
                                               'foreign': foreign[0]}))

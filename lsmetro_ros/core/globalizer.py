@@ -215,6 +215,7 @@ class Globalizer:
         ``scan_id`` (an int, if the announcement has one): a gap in the ids is counted
         ``info_gaps`` (announcements lost: the clouds of those scans cannot be accounted)."""
         stamp_ns = int(stamp_ns)
+        self._count('announced')
         if isinstance(scan_id, int):
             if self._last_scan_id is not None and scan_id > self._last_scan_id + 1:
                 self._count('info_gaps', scan_id - self._last_scan_id - 1)

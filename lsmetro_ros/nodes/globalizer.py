@@ -377,6 +377,7 @@ class GlobalizerNode(Node):
     def _publish_diagnostics(self) -> None:
         self.diag.values['pending'] = len(self.core.pending)
         self.diag.values['poses_buffered'] = len(self.core.poses)
+        self.diag.values['announced_waiting'] = len(self.core.announced)
         self.diag.set(*self.health(time.monotonic()))
         self.diag.publish()
 

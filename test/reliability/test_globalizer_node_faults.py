@@ -171,18 +171,35 @@ def test_health_parameters_are_range_checked(node_rig):
         assert not r.successful and name in r.reason
 
 
-@pytest.mark.slow      # about 25 s on an idle 2-core machine, minutes under load
+def _overload_args():
+    import argparse
+
+    return argparse.Namespace(points=50_000, uncertainty='none', compute_threads=None,
+                              precision='float64', timeout=40.0)
+
+
+FAST = {'node_params': {'max_wait_s': 0.5}, 'idle': 1.5}    # lost counted after 1 s
+
+
+def test_overload_drops_are_accounted_short(tmp_path):
+    """Reduced form: one run, 40 clouds sent back to back (far beyond what the node takes:
+    it must drop), every one globalized or counted."""
+    from lsmetro_ros.bench import globalizer as B
+
+    res = B._dds_run('globalizer', _overload_args(), tmp_path, B.transport_env('default'),
+                     rate=1000.0, clouds=40, linger=2.0, **FAST)
+    acc = B.accounting(int(res['published']), res['diagnostics'])
+    assert acc['sent'] == 40 and acc['counted_drops'] > 0, acc
+    assert abs(acc['unaccounted']) <= 0.01 * acc['sent'], acc
+
+
+@pytest.mark.slow      # two DDS runs: about a minute on a loaded machine
 def test_overload_5x_drops_are_accounted(tmp_path):
     """5x the sustainable rate through DDS (publisher -> globalizer node -> subscriber): at
     most 1 % of the clouds sent are neither globalized nor counted dropped."""
-    import argparse
-
     from lsmetro_ros.bench import globalizer as B
 
-    args = argparse.Namespace(points=50_000, uncertainty='none', compute_threads=None,
-                              precision='float64', timeout=40.0)
-    env = B.transport_env('default')
-    fast = dict(node_params={'max_wait_s': 0.5}, idle=1.5)     # lost counted after 1 s
+    args, env, fast = _overload_args(), B.transport_env('default'), FAST
     (tmp_path / 'over').mkdir()
     first = B._stats(B._dds_run('globalizer', args, tmp_path, env, rate=10.0, clouds=3,
                                 **fast), 50_000, 0)
