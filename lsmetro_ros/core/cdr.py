@@ -48,6 +48,7 @@ REASONS = {
     'queue_full': 'too many clouds waiting for their pose',
     'clock_reset': 'waiting for its pose when the clock jumped back (the buffers were reset)',
     'lost': 'a scan announced on /scanner/info whose cloud never arrived (lost in transport)',
+    'dds_lost': 'a cloud the RMW reported lost (QoS message-lost event), no /scanner/info',
     # poses
     'pose_malformed': 'the serialised message cannot be parsed as a pose',
     'pose_unknown_frame': 'the pose is in a frame the field file does not hold',

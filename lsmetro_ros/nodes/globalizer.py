@@ -224,11 +224,17 @@ class GlobalizerNode(Node):
 
     def _on_message_lost(self, info) -> None:
         """Clouds the RMW reports lost before they reached this node's queue (the QoS
-        message-lost event). Counted ``dds_lost``; where ``/scanner/info`` announces the
-        scans their announcements count the same clouds as ``lost``, so then this is
-        diagnostic only (``dds_lost`` is not a ``dropped_`` counter)."""
-        self.core.counters['dds_lost'] = self.core.counters.get('dds_lost', 0) + \
-            int(info.total_count_change)
+        message-lost event). Where ``/scanner/info`` announces the scans, their
+        announcements count every lost cloud as ``lost`` and this event only some of the
+        same clouds: then it is the diagnostic ``dds_lost``. Without announcements (none
+        taken yet) it is the only count there is: each is a drop, ``dds_lost``."""
+        n = int(info.total_count_change)
+        c = self.core.counters
+        if c.get('announced', 0):
+            c['dds_lost'] = c.get('dds_lost', 0) + n
+        else:
+            for _ in range(n):
+                self.core.drop('dds_lost', 'lost in the DDS input queue (QoS event)')
 
     def _emit(self, out: G.GlobalCloud) -> None:
         t1 = time.perf_counter()

@@ -163,6 +163,19 @@ def test_health_rules(node_rig):
     assert g.health(20.0)[0] == 0                             # leave the 10 s window
 
 
+def test_message_lost_event_counts_drops_without_announcements(node_rig):
+    """The QoS message-lost event: a drop (dds_lost) while no /scanner/info announces the
+    scans, a diagnostic only once announcements count the same clouds as lost."""
+    rig = node_rig(use_sim_time=False)
+    g, c = rig.g, rig.g.core.counters
+    event = type('Info', (), {'total_count': 3, 'total_count_change': 3})()
+    g._on_message_lost(event)
+    assert c['dropped_dds_lost'] == 3 and g.core.cloud_drops() == 3
+    g.core.set_exposure(5 * NS, 0, t_arrival=time.monotonic())
+    g._on_message_lost(event)
+    assert c['dropped_dds_lost'] == 3 and c['dds_lost'] == 3
+
+
 def test_health_parameters_are_range_checked(node_rig):
     rig = node_rig(use_sim_time=False)
     for name, bad in (('drop_warn_ratio', 1.5), ('health_window_s', 0.0),
