@@ -107,9 +107,16 @@ def refresh(text: str) -> tuple[str, list[str]]:
     return out, [n for n in node_names() if n not in seen]
 
 
+def _read(path) -> str:
+    try:
+        return Path(path).read_text()
+    except OSError as e:
+        raise FileFormatError(path, e.strerror or str(e)) from None
+
+
 def check(path) -> list[str]:
     """What is out of date in the file at ``path`` (empty when it agrees with the code)."""
-    text = Path(path).read_text()
+    text = _read(path)
     new, missing = refresh(text)
     problems = [f'{path}: no parameter table of node {n}' for n in missing]
     if new != text:
@@ -135,9 +142,7 @@ def main(argv=None) -> int:
             return 1 if problems else 0
         if a.write:
             path = Path(a.write)
-            if not path.is_file():
-                raise FileFormatError(path, 'no such file')
-            new, missing = refresh(path.read_text())
+            new, missing = refresh(_read(path))
             path.write_text(new)
             for n in missing:
                 print(f'warning: {path}: no block for node {n} '
