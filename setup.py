@@ -61,8 +61,9 @@ setup(
     ],
     extras_require={
         'ros': ROS_WHEELS,
-        'dev': ['pytest>=8', 'pytest-xdist>=3.5', 'ruff>=0.5', 'colcon-common-extensions>=0.3',
-                'import-linter>=2.1'],
+        'dev': ['pytest>=8', 'pytest-xdist>=3.5', 'pytest-timeout>=2.3', 'ruff>=0.5',
+                'mypy>=1.10', 'scipy-stubs', 'types-PyYAML', 'pre-commit>=3',
+                'import-linter>=2.1', 'hypothesis>=6', 'colcon-common-extensions>=0.3'],
     },
     zip_safe=True,
     maintainer='lsmetro_ros developers',
