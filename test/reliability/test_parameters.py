@@ -93,7 +93,7 @@ def _overrides(name, files, **extra):
                            'use_sim_time': False},
             'recorder': {'output': str(d / f'bag_{len(list(d.iterdir()))}'), 'topics': ['/none']},
             'player': {'bag': str(BAG), 'topics': ['/none'], 'start_delay': 0.0},
-            'sim_clock': {'autostart': False}}.get(name, {})
+            'sim_clock': {'autostart': False, 'period': 0.1}}.get(name, {})
     return [Parameter(k, value=v) for k, v in {**base, **extra}.items()]
 
 
@@ -223,15 +223,15 @@ def test_sim_clock_rate_change_applies_at_once(nodes, monkeypatch):
 
     wall = [1000.0]
     monkeypatch.setattr(sim_clock.time, 'monotonic', lambda: wall[0])
-    clk = nodes['sim_clock']          # 10x, ticks of 10 ms, not started
+    clk = nodes['sim_clock']          # 10x, ticks of 0.1 s, not started
     clk.start()
     wall[0] += 1.0
     clk._on_timer()
-    assert clk.next_tick == 1001       # ticks 0 .. 10 s
+    assert clk.next_tick == 101        # ticks 0 .. 10 s
     assert _set(clk, 'rate', 20.0).successful and clk.rate == 20.0
     wall[0] += 1.0
     clk._on_timer()
-    assert clk.next_tick == 3001       # 10 s + 1 s at 20x: up to 30 s, no jump back or ahead
+    assert clk.next_tick == 301        # 10 s + 1 s at 20x: up to 30 s, no jump back or ahead
     assert 'running at 20x' in clk.diag.message
 
 
