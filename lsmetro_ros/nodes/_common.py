@@ -161,6 +161,20 @@ class Param:
         return None
 
 
+def _is_topic(name) -> bool:
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_topic_name import validate_topic_name
+
+    try:
+        return bool(validate_topic_name(name))
+    except InvalidTopicNameException:
+        return False
+
+
+#: ``Param(check=...)`` of a topic name, and of a list of them (rclpy's name rules)
+TOPIC = (_is_topic, 'a ROS topic name')
+TOPICS = (lambda names: all(_is_topic(n) for n in names), 'ROS topic names')
+
 _INTERVAL = re.compile(r'([\[(])\s*([-+0-9.eE]+)\s*,\s*([-+0-9.eE]+)\s*([\])])')
 
 

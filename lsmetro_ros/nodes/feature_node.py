@@ -33,9 +33,10 @@ from lsmetro_ros.errors import LsmetroError
 from lsmetro_ros.nodes import _common as C
 
 PARAMS = {
-    'cloud_topic': C.Param('/global/points', 'the world-frame clouds', read_only=True),
+    'cloud_topic': C.Param('/global/points', 'the world-frame clouds', read_only=True,
+                           check=C.TOPIC),
     'pose_topic': C.Param('/global/scanner_pose', 'T_world_scanner of each cloud (same stamp)',
-                          read_only=True),
+                          read_only=True, check=C.TOPIC),
     'sphere_radius_m': C.Param(0.00635, 'nominal sphere radius (m); 0 = no spheres', '[0, 1]'),
     'detect_holes': C.Param(True, 'fit a hole centre in a plane patch when no sphere is '
                             'found'),

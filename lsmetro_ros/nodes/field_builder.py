@@ -63,7 +63,7 @@ PARAMS = {
                          read_only=True),
     'world_frame': C.Param('world', 'frame of the published field', read_only=True),
     'measurements_topic': C.Param('/tracker/measurements', 'live: the survey topic',
-                                  read_only=True),
+                                  read_only=True, check=C.TOPIC),
     'expected_measurements': C.Param(0, 'live: build when this many GCP rows arrived; 0 = '
                                      'when the survey is idle', '[0, 1000000000]'),
     'idle_timeout_s': C.Param(30.0, 'live: build after no GCP row came for this long (node '

@@ -55,7 +55,7 @@ PARAMS = {
                             '[0, 1e9]', read_only=True),
     'loop': C.Param(False, 'start over at the end (each lap shifted by the bag duration)'),
     'topics': C.Param(Parameter.Type.STRING_ARRAY, 'replay only these topics; empty = all',
-                      read_only=True),
+                      read_only=True, check=C.TOPICS),
     'publish_clock': C.Param(True, 'publish /clock (the bag time)', read_only=True),
     'clock_period': C.Param(0.01, '/clock ticks between messages (wall s); 0 = none',
                             '[0, 60]', read_only=True),
@@ -63,7 +63,7 @@ PARAMS = {
                            '[0, 3600]', read_only=True),
     'wait_for_subscribers': C.Param(Parameter.Type.STRING_ARRAY, 'topics that must have a '
                                     'subscriber before the first message (up to '
-                                    'wait_timeout)', read_only=True),
+                                    'wait_timeout)', read_only=True, check=C.TOPICS),
     'wait_timeout': C.Param(30.0, 'longest wait for wait_for_subscribers (wall s)',
                             '[0, 3600]', read_only=True),
     'depth': C.Param(100, 'reliable queue depth (clouds: at most 10)', '[1, 100000]',

@@ -62,9 +62,9 @@ _NS = 1_000_000_000
 PARAMS = {
     'output': C.Param('bag', 'bag directory to create (must not exist)', read_only=True),
     'topics': C.Param(Parameter.Type.STRING_ARRAY, 'topics to record; empty = every topic '
-                      'discovered', read_only=True),
+                      'discovered', read_only=True, check=C.TOPICS),
     'exclude': C.Param(['/rosout', '/parameter_events'], 'topics never recorded',
-                       read_only=True),
+                       read_only=True, check=C.TOPICS),
     'timestamp': C.Param('header', "bag time of a message: 'header' = its header.stamp "
                          "(receive time for headerless types), 'receive' = the receive time",
                          read_only=True, choices=('header', 'receive')),

@@ -22,8 +22,10 @@ from lsmetro_ros.nodes import _common as C
 from lsmetro_ros.nodes._serialized import publish_serialized, take_in_place
 
 PARAMS = {
-    'input_topic': C.Param('/scanner/points', 'topic of the messages relayed', read_only=True),
-    'output_topic': C.Param('/relay/points', 'topic they are published on', read_only=True),
+    'input_topic': C.Param('/scanner/points', 'topic of the messages relayed', read_only=True,
+                           check=C.TOPIC),
+    'output_topic': C.Param('/relay/points', 'topic they are published on', read_only=True,
+                            check=C.TOPIC),
     'msg_type': C.Param('sensor_msgs/msg/PointCloud2', "the topics' message type",
                         read_only=True),
     'depth': C.Param(10, 'reliable keep-last queue depth of both ends', '[1, 100000]',

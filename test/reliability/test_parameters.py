@@ -158,7 +158,8 @@ def test_every_parameter_has_the_descriptor_intended(nodes, name):
         spec = D.node_params(name)[pname]
         if spec.choices:
             assert all(repr(c) in d.additional_constraints for c in spec.choices)
-        assert spec.problem(spec.default) is None, f'{name} {pname}: invalid default'
+        if not isinstance(spec.default, Parameter.Type):      # typed, without a default
+            assert spec.problem(spec.default) is None, f'{name} {pname}: invalid default'
 
 
 @pytest.mark.parametrize('name', sorted(LIVE))
@@ -246,6 +247,9 @@ def test_sim_clock_rate_change_applies_at_once(nodes, monkeypatch):
     ('scanner', 'seed', -1, 'parameter seed: expected an integer in [0, 4294967295]'),
     ('scanner', 'decimate', 2.0, 'parameter decimate: expected an integer'),
     ('recorder', 'compression', 'lz4', "one of 'zstd', 'none'"),
+    ('globalizer', 'output_topic', 'global points', 'parameter output_topic: expected a ROS '
+                                                    'topic name'),
+    ('recorder', 'topics', ['/ok', 'not ok'], 'parameter topics: expected ROS topic names'),
 ])
 def test_invalid_values_are_refused_at_start(ctx, files, name, param, value, match):
     with pytest.raises(InputError) as e:
