@@ -110,7 +110,9 @@ def test_sigkill_loses_at_most_flush_period(tmp_path, capsys):
 def test_gap_against_announced_counts_is_reported_and_qos_recorded(tmp_path):
     out = tmp_path / 'rec'
     latched, live = '/rel/latched', '/rel/live'
-    proc = _recorder(out, '-p', f'topics:=[{latched},{live},/rel/tl,/diagnostics]')
+    # drain_timeout_s bounds the wait for the 5 that never come
+    proc = _recorder(out, '-p', f'topics:=[{latched},{live},/rel/tl,/diagnostics]',
+                     '-p', 'drain_timeout_s:=1.0')
     pub = _Pub('rel_gap_pub', [latched, live, '/rel/tl'], transient=['/rel/tl'])
     try:
         pub.wait_for_recorder()
@@ -122,7 +124,7 @@ def test_gap_against_announced_counts_is_reported_and_qos_recorded(tmp_path):
             time.sleep(0.01)
         # 5 of /rel/live's messages "lost on the way": announced, never delivered
         pub.diag.published(live, 5)
-        time.sleep(0.5)
+        time.sleep(0.2)
         pub.diag.publish()
         time.sleep(0.5)
         os.killpg(proc.pid, signal.SIGINT)
