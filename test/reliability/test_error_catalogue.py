@@ -163,27 +163,36 @@ def _check(rc, err, argv, what):
     assert len(errors) == 1 and lines[-1] == errors[0], where
 
 
-def test_every_subcommand_gives_one_error_line(files, capsys):
-    cases = _cases(files)
-    covered = {tuple(a for a in argv[:2] if not a.startswith('-') and '/' not in a)
-               for argv, what in cases if what != 'usage'}
+class _Names(dict):
+    """Placeholders ``{name}`` for the files of the fixture (filled in when a case runs)."""
+
+    def __missing__(self, key):
+        return Path('{' + key + '}')
+
+
+CASES = _cases(_Names())
+
+
+def test_every_subcommand_has_bad_input_cases():
+    covered = {tuple(a for a in argv[:2] if not a.startswith('-') and '{' not in a)
+               for argv, what in CASES if what != 'usage'}
     leaves = set(_leaves(build_parser()))
     missing = [leaf for leaf in leaves if leaf[0] not in NO_INPUT_FILES and
                not any(c[:len(leaf)] == leaf for c in covered)]
     assert not missing, f'subcommands without a bad-input-file case: {missing}'
-    times = []
-    t_all = time.perf_counter()
-    for argv, what in cases:
-        t0 = time.perf_counter()
-        rc = main(argv)
-        times.append((time.perf_counter() - t0, ' '.join(argv[:3])))
-        _check(rc, capsys.readouterr().err, argv, what)
-    total = time.perf_counter() - t_all
-    with capsys.disabled():
-        slow = ', '.join(f'{n} {t:.1f} s' for t, n in sorted(times, reverse=True)[:8])
-        print(f'\nerror catalogue: {len(cases)} cases over {len(leaves)} subcommands in '
-              f'{total:.1f} s (slowest: {slow})')
-    assert total < 120   # ~15 s on an idle machine; most of it is importing scipy once
+    assert {c[:len(leaf)] for c in covered for leaf in leaves} and len(CASES) > 2 * len(leaves)
+
+
+@pytest.mark.parametrize('argv,what', CASES,
+                         ids=[f'{" ".join(a[:2])}-{w}-{i}' for i, (a, w) in enumerate(CASES)])
+def test_one_error_line(argv, what, files, capsys):
+    names = {k: str(v) for k, v in files.items()}
+    argv = [a.format(**names) for a in argv]
+    t0 = time.perf_counter()
+    rc = main(argv)
+    dt = time.perf_counter() - t0
+    _check(rc, capsys.readouterr().err, argv, what)
+    assert dt < 30, f'{argv}: {dt:.1f} s to refuse a bad input'
 
 
 def test_the_error_names_file_and_key(files, capsys):
