@@ -43,13 +43,15 @@ PARAMS = {
                            'reloads it'),
     'field_file': _P('', 'T_world_station of each station (lsmetro field build), required; '
                      'a change reloads it'),
-    'cloud_topic': _P('/scanner/points', 'input clouds (scanner frame)', read_only=True),
+    'cloud_topic': _P('/scanner/points', 'input clouds (scanner frame)', read_only=True,
+                      check=C.TOPIC),
     'pose_topic': _P('/tracker/ics_pose', 'pose stream of ics (/igps/sensor_pose for the '
-                     'iGPS)', read_only=True),
-    'output_topic': _P('/global/points', 'world-frame clouds', read_only=True),
+                     'iGPS)', read_only=True, check=C.TOPIC),
+    'output_topic': _P('/global/points', 'world-frame clouds', read_only=True, check=C.TOPIC),
     'pose_output_topic': _P('/global/scanner_pose', 'T_world_scanner of each output cloud',
-                            read_only=True),
-    'info_topic': _P('/scanner/info', 'scan info (exposure per scan)', read_only=True),
+                            read_only=True, check=C.TOPIC),
+    'info_topic': _P('/scanner/info', 'scan info (exposure per scan)', read_only=True,
+                     check=C.TOPIC),
     'scanner_frame': _P('scanner', 'frame_id the input clouds must have'),
     'world_frame': _P('world', 'frame_id of the outputs'),
     'output_precision': _P('float64', 'type of the output x y z', choices=('float64',
@@ -224,11 +226,17 @@ class GlobalizerNode(Node):
 
     def _on_message_lost(self, info) -> None:
         """Clouds the RMW reports lost before they reached this node's queue (the QoS
-        message-lost event). Counted ``dds_lost``; where ``/scanner/info`` announces the
-        scans their announcements count the same clouds as ``lost``, so then this is
-        diagnostic only (``dds_lost`` is not a ``dropped_`` counter)."""
-        self.core.counters['dds_lost'] = self.core.counters.get('dds_lost', 0) + \
-            int(info.total_count_change)
+        message-lost event). Where ``/scanner/info`` announces the scans, their
+        announcements count every lost cloud as ``lost`` and this event only some of the
+        same clouds: then it is the diagnostic ``dds_lost``. Without announcements (none
+        taken yet) it is the only count there is: each is a drop, ``dds_lost``."""
+        n = int(info.total_count_change)
+        c = self.core.counters
+        if c.get('announced', 0):
+            c['dds_lost'] = c.get('dds_lost', 0) + n
+        else:
+            for _ in range(n):
+                self.core.drop('dds_lost', 'lost in the DDS input queue (QoS event)')
 
     def _emit(self, out: G.GlobalCloud) -> None:
         t1 = time.perf_counter()
@@ -377,6 +385,7 @@ class GlobalizerNode(Node):
     def _publish_diagnostics(self) -> None:
         self.diag.values['pending'] = len(self.core.pending)
         self.diag.values['poses_buffered'] = len(self.core.poses)
+        self.diag.values['announced_waiting'] = len(self.core.announced)
         self.diag.set(*self.health(time.monotonic()))
         self.diag.publish()
 

@@ -93,7 +93,7 @@ def _overrides(name, files, **extra):
                            'use_sim_time': False},
             'recorder': {'output': str(d / f'bag_{len(list(d.iterdir()))}'), 'topics': ['/none']},
             'player': {'bag': str(BAG), 'topics': ['/none'], 'start_delay': 0.0},
-            'sim_clock': {'autostart': False}}.get(name, {})
+            'sim_clock': {'autostart': False, 'period': 0.1}}.get(name, {})
     return [Parameter(k, value=v) for k, v in {**base, **extra}.items()]
 
 
@@ -158,7 +158,8 @@ def test_every_parameter_has_the_descriptor_intended(nodes, name):
         spec = D.node_params(name)[pname]
         if spec.choices:
             assert all(repr(c) in d.additional_constraints for c in spec.choices)
-        assert spec.problem(spec.default) is None, f'{name} {pname}: invalid default'
+        if not isinstance(spec.default, Parameter.Type):      # typed, without a default
+            assert spec.problem(spec.default) is None, f'{name} {pname}: invalid default'
 
 
 @pytest.mark.parametrize('name', sorted(LIVE))
@@ -223,15 +224,15 @@ def test_sim_clock_rate_change_applies_at_once(nodes, monkeypatch):
 
     wall = [1000.0]
     monkeypatch.setattr(sim_clock.time, 'monotonic', lambda: wall[0])
-    clk = nodes['sim_clock']          # 10x, ticks of 10 ms, not started
+    clk = nodes['sim_clock']          # 10x, ticks of 0.1 s, not started
     clk.start()
     wall[0] += 1.0
     clk._on_timer()
-    assert clk.next_tick == 1001       # ticks 0 .. 10 s
+    assert clk.next_tick == 101        # ticks 0 .. 10 s
     assert _set(clk, 'rate', 20.0).successful and clk.rate == 20.0
     wall[0] += 1.0
     clk._on_timer()
-    assert clk.next_tick == 3001       # 10 s + 1 s at 20x: up to 30 s, no jump back or ahead
+    assert clk.next_tick == 301        # 10 s + 1 s at 20x: up to 30 s, no jump back or ahead
     assert 'running at 20x' in clk.diag.message
 
 
@@ -246,6 +247,9 @@ def test_sim_clock_rate_change_applies_at_once(nodes, monkeypatch):
     ('scanner', 'seed', -1, 'parameter seed: expected an integer in [0, 4294967295]'),
     ('scanner', 'decimate', 2.0, 'parameter decimate: expected an integer'),
     ('recorder', 'compression', 'lz4', "one of 'zstd', 'none'"),
+    ('globalizer', 'output_topic', 'global points', 'parameter output_topic: expected a ROS '
+                                                    'topic name'),
+    ('recorder', 'topics', ['/ok', 'not ok'], 'parameter topics: expected ROS topic names'),
 ])
 def test_invalid_values_are_refused_at_start(ctx, files, name, param, value, match):
     with pytest.raises(InputError) as e:
