@@ -32,3 +32,15 @@ class DegenerateError(LsmetroError):
 
 class ConvergenceError(LsmetroError):
     """An iterative solver that did not converge."""
+
+
+class PoorlyDetermined(DegenerateError):
+    """An estimate that its data leave (nearly) undetermined in some direction: the message
+    says "poorly determined", names the direction and the data that would fix it.
+    ``result`` holds the estimate where one exists (``--accept-poorly-determined``)."""
+
+    def __init__(self, what: str, direction: str, remedy: str = '', *, detail: str = '',
+                 result: object = None):
+        self.what, self.direction, self.remedy, self.result = what, direction, remedy, result
+        msg = f'{what} poorly determined: {direction}' + (f' ({detail})' if detail else '')
+        super().__init__(msg + (f'; {remedy}' if remedy else ''))

@@ -64,6 +64,9 @@ def register(sub) -> None:
                         help='SMR radius of the tracker probe, m (iGPS eq. 4; default 0.5 in)')
         mp.add_argument('--frame-points', type=int, choices=(3, 4), default=4,
                         help='i5IS sensor frame from 3 or 4 receivers (iGPS section 2.2)')
+        mp.add_argument('--accept-poorly-determined', action='store_true',
+                        help='write a result that fails the observability check anyway, '
+                             'marked poorly_determined in the file')
         mp.add_argument('--quiet', action='store_true', help='no progress on stderr')
         mp.set_defaults(func=run_bag, method=m)
     s = msub.add_parser('study', help='all methods over many simulated seeds (issue 5 targets)')
@@ -131,6 +134,8 @@ def calibration_file(result, prov) -> object:
              'n_positions': rep.get('n_positions'),
              'sigma_translation_m': rep['sigma_translation_mm'] * 1e-3,
              'sigma_rotation_rad': rep['sigma_rotation_deg'] * 3.141592653589793 / 180}
+    if getattr(result, 'poorly_determined', None):
+        extra['poorly_determined'] = result.poorly_determined
     return Calibration(result.T_ics_scanner, result.cov, method=result.method,
                        residuals=residuals, provenance=prov, extra=extra)
 
@@ -139,13 +144,15 @@ def run_data(events, certs, *, progress=None, smr_radius=0.00635, frame_points=4
     """The calibration run of ``events``: an iGPS run when the certificates hold a sphere
     board and iGPS receivers, else an MNCT run."""
     from lsmetro_ros.core.calibration import igps_data_from_events, mnct_data_from_events
+    from lsmetro_ros.io.topics import CALIBRATION_STREAMS as streams
 
     arts = certs.get('artifacts', {}) if isinstance(certs, dict) else {}
     if any(a.get('type') == 'sphere_board' for a in arts.values()) and \
             certs.get('rig', {}).get('igps_receivers'):
         return igps_data_from_events(events, certs, smr_radius=smr_radius,
-                                     frame_points=frame_points, progress=progress)
-    return mnct_data_from_events(events, certs, progress=progress)
+                                     frame_points=frame_points, progress=progress,
+                                     streams=streams)
+    return mnct_data_from_events(events, certs, progress=progress, streams=streams)
 
 
 def run_bag(args) -> int:
@@ -168,7 +175,11 @@ def run_bag(args) -> int:
     tp = bag / 'truth.yaml'
     if tp.exists() and not args.no_truth:
         truth = load_yaml(tp)
-    res = calibrate(args.method, data, truth=truth)
+    res = calibrate(args.method, data, truth=truth,
+                    accept_poorly_determined=args.accept_poorly_determined)
+    if res.poorly_determined:
+        print(f'warning: writing a poorly determined calibration (--accept-poorly-determined):'
+              f' {res.poorly_determined}', file=sys.stderr)
     res.report['time_s'] = time.perf_counter() - t0
     res.report['certificates'] = src
     prov = provenance(f'lsmetro calibrate {args.method}', {'bag': bag})

@@ -9,8 +9,10 @@
 * :func:`refine_axyb` -- the joint weighted refinement of X and Y on SE(3) x SE(3): residual
   ``r_j = boxminus(A_j X B_j^-1, Y)`` weighted by its covariance propagated from those of
   A_j and B_j; Gauss-Newton with analytic Jacobians; 12x12 covariance of (X, Y).
-* :func:`solve_axyb` -- both, with the observability gate: fewer than 3 pairs, or relative
-  rotations about one axis only (X and Y then not determined), raise DegenerateError.
+* :func:`solve_axyb` -- both, with the observability gate: fewer than 3 pairs raise
+  DegenerateError; relative rotations about one axis only (X and Y then not determined), or
+  too small to fix the translations (the information matrix's condition, correlation form,
+  above ``max_information_condition``), raise PoorlyDetermined naming the direction.
 
 Poses are 4x4 arrays (N, 4, 4); covariances 6x6 (REP 103 order, parent-frame perturbation,
 see core/se3.py).  In the iGPS set-up (eq. 3): ``A_j = T_igps_ics(j)`` (i5IS sensor frame),
@@ -23,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lsmetro_ros.core.lsq import so3_left_jac_inv
+from lsmetro_ros.core.observability import observability
 from lsmetro_ros.core.se3 import (
     _compose_jacobians,
     boxminus,
@@ -33,7 +37,7 @@ from lsmetro_ros.core.se3 import (
     make_transform,
     skew,
 )
-from lsmetro_ros.errors import DegenerateError, InputError
+from lsmetro_ros.errors import DegenerateError, InputError, PoorlyDetermined
 
 __all__ = ['HandEye', 'solve_axb', 'shah_axyb', 'refine_axyb', 'solve_axyb', 'so3_left_jac_inv',
            'axyb_residual_jacobians']
@@ -80,17 +84,6 @@ def _covs(C, n, name):
     if C.shape != (n, 6, 6):
         raise InputError(name, f'a (6, 6) or ({n}, 6, 6) covariance', C.shape)
     return C
-
-
-def so3_left_jac_inv(phi) -> np.ndarray:
-    """Inverse left Jacobian of SO(3): ``log(exp(d) exp(phi)) ~ phi + Jl^-1(phi) d``."""
-    phi = np.asarray(phi, dtype=np.float64).reshape(3)
-    th = np.linalg.norm(phi)
-    K = skew(phi)
-    if th < 1e-6:
-        return np.eye(3) - 0.5 * K + K @ K / 12.0
-    c = 1.0 / th ** 2 - (1 + np.cos(th)) / (2 * th * np.sin(th))
-    return np.eye(3) - 0.5 * K + c * K @ K
 
 
 def _boxminus_jacobians(Z, Y):
@@ -187,9 +180,10 @@ def shah_axyb(A, B, *, max_condition: float = 1e6):
     _, s, Vt = np.linalg.svd(K)
     cond = float(s[0] / max(s[-2], 1e-300))
     if cond > max_condition:
-        raise DegenerateError(f'AX=YB unobservable: the rotations share one axis '
-                              f'(condition {cond:.3g} > {max_condition:.3g}); vary the '
-                              f'orientation about at least two axes')
+        raise PoorlyDetermined('AX=YB', 'unobservable: the rotations share one axis (the '
+                               'rotation about it and the translation along it)',
+                               'vary the orientation about at least two axes',
+                               detail=f'condition {cond:.3g} > {max_condition:.3g}')
     v = Vt[-1]
     Rx = v[:9].reshape(3, 3, order='F')
     Ry = v[9:].reshape(3, 3, order='F')
@@ -209,12 +203,21 @@ def shah_axyb(A, B, *, max_condition: float = 1e6):
     return make_transform(Rx, t[:3]), make_transform(Ry, t[3:]), cond
 
 
+_LABELS = [f'{p} {k} {a}' for p in 'XY' for k, a in
+           [('translation along', x) for x in 'xyz'] + [('rotation about', x) for x in 'xyz']]
+_REMEDY = ('vary the orientation about at least two axes, with rotations of more than a few '
+           'degrees between the poses')
+
+
 def refine_axyb(A, B, X0, Y0, *, cov_A=None, cov_B=None, max_iter: int = 30,
-                tol: float = 1e-13, max_condition: float = 1e12, condition: float = 1.0):
+                tol: float = 1e-13, max_condition: float = 1e5, condition: float = 1.0):
     """Joint weighted Gauss-Newton refinement of (X, Y) on SE(3) x SE(3).
 
     cov_A, cov_B : (N, 6, 6) or (6, 6) pose covariances; both None = unit weights (then the
     covariance is scaled by the a-posteriori variance factor).
+    max_condition : of the information matrix's correlation form (well spread rotations give
+    ~10, rotations of 2 deg ~7e3, of 0.5 deg ~1e5, about one axis ~1e11); above it
+    PoorlyDetermined names the weakest direction.
     """
     A, B = _poses(A, 'A'), _poses(B, 'B')
     n = A.shape[0]
@@ -224,17 +227,16 @@ def refine_axyb(A, B, X0, Y0, *, cov_A=None, cov_B=None, max_iter: int = 30,
     it = 0
     for it in range(1, max_iter + 1):  # noqa: B007 (reported)
         H, g, _, _ = _axyb_normal(A, B, X, Y, cA, cB, weighted)
-        d = -np.linalg.solve(H, g)
+        try:
+            d = -np.linalg.solve(H, g)
+        except np.linalg.LinAlgError:
+            raise PoorlyDetermined('AX=YB', 'unobservable: singular normal matrix (the '
+                                   'rotations share one axis?)', _REMEDY) from None
         X, Y = boxplus(X, d[:6]), boxplus(Y, d[6:])
         if np.linalg.norm(d) < tol:
             break
     H, g, chi2, res = _axyb_normal(A, B, X, Y, cA, cB, weighted)
-    ext = max(np.linalg.norm(X[:3, 3]), np.linalg.norm(Y[:3, 3]), 1e-3)
-    S = np.diag([1, 1, 1, 1 / ext, 1 / ext, 1 / ext] * 2)
-    ev = np.linalg.eigvalsh(S @ H @ S)
-    if ev[-1] / max(ev[0], 1e-300) > max_condition:
-        raise DegenerateError(f'AX=YB poorly determined: condition '
-                              f'{ev[-1] / max(ev[0], 1e-300):.3g} > {max_condition:.3g}')
+    observability(H, _LABELS, max_condition=max_condition, what='AX=YB', remedy=_REMEDY)
     dof = 6 * n - 12
     cov = np.linalg.inv(H)
     if not weighted:
@@ -268,7 +270,11 @@ def _axyb_normal(A, B, X, Y, cA, cB, weighted):
     return H, g, chi2, np.array(res)
 
 
-def solve_axyb(A, B, *, cov_A=None, cov_B=None, max_condition: float = 1e6) -> HandEye:
-    """``A_j X = Y B_j``: Shah's closed form, then the joint weighted refinement."""
+def solve_axyb(A, B, *, cov_A=None, cov_B=None, max_condition: float = 1e6,
+               max_information_condition: float = 1e5) -> HandEye:
+    """``A_j X = Y B_j``: Shah's closed form, then the joint weighted refinement (its
+    information's condition gated by ``max_information_condition``, see
+    :func:`refine_axyb`)."""
     X0, Y0, cond = shah_axyb(A, B, max_condition=max_condition)
-    return refine_axyb(A, B, X0, Y0, cov_A=cov_A, cov_B=cov_B, condition=cond)
+    return refine_axyb(A, B, X0, Y0, cov_A=cov_A, cov_B=cov_B, condition=cond,
+                       max_condition=max_information_condition)

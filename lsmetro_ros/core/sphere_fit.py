@@ -27,8 +27,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lsmetro_ros.core.observability import describe_direction
 from lsmetro_ros.core.se3 import as_points
-from lsmetro_ros.errors import DegenerateError, InputError
+from lsmetro_ros.errors import DegenerateError, InputError, PoorlyDetermined
 
 __all__ = ['SphereFit', 'fit_sphere', 'fit_probed_sphere', 'ransac_sphere', 'fit_spheres',
            'sphere_jacobian', 'sphere_crlb', 'exposure_covariance']
@@ -96,7 +97,8 @@ def sphere_crlb(points_on_sphere, centre, *, sigma: float, radius_known: bool = 
 
 
 def fit_sphere(points, *, radius: float | None = None, sigma=None, centre0=None,
-               max_iter: int = 50, tol: float = 1e-10, max_condition: float = 1e10) -> SphereFit:
+               max_iter: int = 50, tol: float = 1e-10,
+               max_condition: float | None = None) -> SphereFit:
     """Geometric least-squares sphere through ``points`` (N, 3), metres.
 
     radius : known radius (m) to hold fixed; None estimates it.
@@ -104,8 +106,11 @@ def fit_sphere(points, *, radius: float | None = None, sigma=None, centre0=None,
         a-posteriori variance factor for the covariance (and unit weights).
     centre0 : optional (3,) start; default is the algebraic (Kasa) fit.
 
-    Raises DegenerateError when the points are too few, coplanar/collinear, or leave the
-    centre undetermined (condition of the normal matrix above ``max_condition``).
+    Raises DegenerateError when the points are too few or coplanar/collinear, and
+    PoorlyDetermined when they leave the centre (or the radius) undetermined: the condition
+    of the normal matrix above ``max_condition`` (default 1e6 with the radius free, 1e3 with
+    it known: a cap of 5 deg half-angle gives 3e6 and 5e2, one of 10 deg 2e5 and 1e2, a
+    hemisphere 20 and 1).
     """
     p = as_points(points, 'points')
     n = p.shape[0]
@@ -169,11 +174,23 @@ def fit_sphere(points, *, radius: float | None = None, sigma=None, centre0=None,
     J = sphere_jacobian(p, x[:3])[:, :npar]
     WJ = w[:, None] * J
     H = np.einsum('ni,nj->ij', WJ, WJ)
-    ev = np.linalg.eigvalsh(H)
+    ev, V = np.linalg.eigh(H)
     cond = ev[-1] / max(ev[0], 1e-300)
-    if cond > max_condition:
-        raise DegenerateError(f'sphere fit: centre undetermined (condition {cond:.3g} > '
-                              f'{max_condition:.3g}; too small a cap?)')
+    max_cond = max_condition if max_condition is not None else (1e3 if radius is not None
+                                                                 else 1e6)
+    if cond > max_cond:
+        v = V[:, 0]
+        d = describe_direction(v[:3], 'translation').replace('translation', 'the centre')
+        if npar == 4 and abs(v[3]) > 0.2:
+            d = f'the radius together with {d}'
+        u = p - x[:3]
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        m = u.mean(axis=0)
+        half = float(np.degrees(np.arccos(np.clip(u @ (m / np.linalg.norm(m)), -1, 1)).max()))
+        raise PoorlyDetermined('sphere fit', d, 'scan a wider part of the sphere'
+                               + ('' if radius is not None else ' or hold its radius fixed'),
+                               detail=f'a cap of {half:.3g} deg half-angle, condition '
+                                      f'{cond:.3g} > {max_cond:.3g}')
     Hinv = np.linalg.inv(H)
     if sigma is None:
         s0 = float(np.einsum('i,i->', e, e)) / max(n - npar, 1)
