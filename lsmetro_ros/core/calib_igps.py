@@ -16,8 +16,9 @@ from lsmetro_ros.core.calib_metrics import (
     igps_truth_values,
     truth_errors,
 )
-from lsmetro_ros.core.handeye import solve_axyb
+from lsmetro_ros.core.handeye import AXYB_LABELS, solve_axyb
 from lsmetro_ros.core.lsq import Adjustment
+from lsmetro_ros.core.observability import weakest_direction
 from lsmetro_ros.core.registration import registration_covariance, rigid_transform
 from lsmetro_ros.core.se3 import (
     compose_covariance,
@@ -26,7 +27,7 @@ from lsmetro_ros.core.se3 import (
     point_covariance_from_pose,
     transform_points,
 )
-from lsmetro_ros.errors import DegenerateError, InputError, PoorlyDetermined
+from lsmetro_ros.errors import ConvergenceError, DegenerateError, InputError, PoorlyDetermined
 
 __all__ = ['calibrate_igps', 'igps_paper_error', 'igps_crlb']
 
@@ -152,6 +153,11 @@ def _igps_mb(data: IgpsData) -> CalibrationResult:
     except PoorlyDetermined as e:
         raise PoorlyDetermined('igps-no-tracker (M-B): T_ics_scanner', e.direction,
                                REMEDY['igps-no-tracker']) from None
+    except ConvergenceError as e:
+        d, cond = weakest_direction(e.H, AXYB_LABELS)
+        raise PoorlyDetermined('igps-no-tracker (M-B): T_ics_scanner', d,
+                               REMEDY['igps-no-tracker'],
+                               detail=f'AX=YB did not converge, condition {cond:.3g}') from None
     X, cov = compose_covariance(T_ics_S, np.zeros((6, 6)), he.X, he.cov[:6, :6])
     return CalibrationResult('igps-no-tracker', X, cov,
                              extra={'n_dwells': len(A), 'T_igps_board_frame': he.Y,

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lsmetro_ros.core.se3 import as_points
-from lsmetro_ros.errors import DegenerateError, InputError
+from lsmetro_ros.errors import DegenerateError, InputError, PoorlyDetermined
 
 __all__ = ['HoleFit', 'fit_plane', 'fit_circle_2d', 'fit_hole', 'fit_holes']
 
@@ -97,7 +97,9 @@ def fit_circle_2d(uv, *, radius: float | None = None, max_iter: int = 50):
     J = np.c_[-d / dist[:, None], -np.ones(n)][:, :npar]
     H = J.T @ J
     if np.linalg.cond(H) > 1e10:
-        raise DegenerateError('circle fit: centre undetermined (edge points on a short arc)')
+        raise PoorlyDetermined('circle fit', 'the centre across the arc (edge points on a '
+                               'short arc)', 'scan more of the hole edge',
+                               detail=f'condition {np.linalg.cond(H):.3g} > 1e10')
     s0 = float(e @ e) / max(n - npar, 1)
     cov = s0 * np.linalg.inv(H)
     return c, float(r), cov[:2, :2], float(np.sqrt(np.mean(e * e)))

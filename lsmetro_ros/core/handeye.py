@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lsmetro_ros.core.lsq import so3_left_jac_inv
+from lsmetro_ros.core.lsq import so3_left_jac_inv, solve
 from lsmetro_ros.core.observability import observability
 from lsmetro_ros.core.se3 import (
     _compose_jacobians,
@@ -37,7 +37,7 @@ from lsmetro_ros.core.se3 import (
     make_transform,
     skew,
 )
-from lsmetro_ros.errors import DegenerateError, InputError, PoorlyDetermined
+from lsmetro_ros.errors import ConvergenceError, DegenerateError, InputError, PoorlyDetermined
 
 __all__ = ['HandEye', 'solve_axb', 'shah_axyb', 'refine_axyb', 'solve_axyb', 'so3_left_jac_inv',
            'axyb_residual_jacobians']
@@ -135,26 +135,24 @@ def solve_axb(A, B, *, cov_A=None, cov_B=None) -> HandEye:
         C = J1 @ cAinv @ J1.T + (J2 @ cB[j] @ J2.T if cB is not None else 0)
         Xs.append(Xj)
         Cs.append(C + np.eye(6) * 1e-30)
-    X = Xs[0].copy()
     weighted = cA is not None or cB is not None
-    for _ in range(20):
-        H = np.zeros((6, 6))
-        g = np.zeros(6)
-        for Xj, C in zip(Xs, Cs, strict=True):
-            W = np.linalg.inv(C) if weighted else np.eye(6)
-            H += W
-            g += W @ boxminus(Xj, X)
-        d = np.linalg.solve(H, g)
-        X = boxplus(X, d)
-        if np.linalg.norm(d) < 1e-14:
-            break
+    Ls = [np.linalg.cholesky(C) if weighted else np.eye(6) for C in Cs]
+
+    def residuals(X):   # r_j = boxminus(X_j, X), d r_j / d delta_X ~ -I (the mean's step)
+        r = np.concatenate([np.linalg.solve(L, boxminus(Xj, X)) for Xj, L in
+                            zip(Xs, Ls, strict=True)])
+        return np.vstack([-np.linalg.inv(L) for L in Ls]), r, np.repeat(np.arange(n), 6)
+
+    sol = solve(residuals, boxplus, Xs[0].copy(), max_iter=20, tol=1e-14,
+                max_condition=np.inf, what='AX=B')
+    X = sol.state
     res = np.array([boxminus(Xj, X) for Xj in Xs])
     if weighted:
-        cov = np.linalg.inv(H)
-        chi2 = float(sum(r @ np.linalg.solve(C, r) for r, C in zip(res, Cs, strict=True)))
+        cov = sol.cov
+        chi2 = sol.chi2
     else:
         s0 = float(np.sum(res ** 2)) / max(6 * (n - 1), 1)
-        cov = np.linalg.inv(H) * s0
+        cov = sol.cov * s0
         chi2 = float('nan')
     dof = 6 * (n - 1)
     return HandEye(X=X, Y=None, cov=cov, chi2=chi2, dof=dof,
@@ -203,7 +201,7 @@ def shah_axyb(A, B, *, max_condition: float = 1e6):
     return make_transform(Rx, t[:3]), make_transform(Ry, t[3:]), cond
 
 
-_LABELS = [f'{p} {k} {a}' for p in 'XY' for k, a in
+AXYB_LABELS = [f'{p} {k} {a}' for p in 'XY' for k, a in
            [('translation along', x) for x in 'xyz'] + [('rotation about', x) for x in 'xyz']]
 _REMEDY = ('vary the orientation about at least two axes, with rotations of more than a few '
            'degrees between the poses')
@@ -223,22 +221,29 @@ def refine_axyb(A, B, X0, Y0, *, cov_A=None, cov_B=None, max_iter: int = 30,
     n = A.shape[0]
     cA, cB = _covs(cov_A, n, 'cov_A'), _covs(cov_B, n, 'cov_B')
     weighted = cA is not None or cB is not None
-    X, Y = np.array(X0, dtype=np.float64), np.array(Y0, dtype=np.float64)
-    it = 0
-    for it in range(1, max_iter + 1):  # noqa: B007 (reported)
-        H, g, _, _ = _axyb_normal(A, B, X, Y, cA, cB, weighted)
-        try:
-            d = -np.linalg.solve(H, g)
-        except np.linalg.LinAlgError:
-            raise PoorlyDetermined('AX=YB', 'unobservable: singular normal matrix (the '
-                                   'rotations share one axis?)', _REMEDY) from None
-        X, Y = boxplus(X, d[:6]), boxplus(Y, d[6:])
-        if np.linalg.norm(d) < tol:
-            break
-    H, g, chi2, res = _axyb_normal(A, B, X, Y, cA, cB, weighted)
-    observability(H, _LABELS, max_condition=max_condition, what='AX=YB', remedy=_REMEDY)
+
+    def residuals(state):
+        return _axyb_whitened(A, B, *state, cA, cB, weighted)
+
+    def retract(state, d):
+        return boxplus(state[0], d[:6]), boxplus(state[1], d[6:])
+
+    try:
+        sol = solve(residuals, retract, (np.array(X0, dtype=np.float64),
+                                         np.array(Y0, dtype=np.float64)),
+                    max_iter=max_iter, tol=tol, max_condition=np.inf, what='AX=YB')
+    except DegenerateError:
+        raise PoorlyDetermined('AX=YB', 'unobservable: singular normal matrix (the '
+                               'rotations share one axis?)', _REMEDY) from None
+    except ConvergenceError as e:   # a near-singular problem wanders: say so if it is
+        observability(e.H, AXYB_LABELS, max_condition=max_condition, what='AX=YB',
+                      remedy=_REMEDY)
+        raise
+    (X, Y), it, H, chi2 = sol.state, sol.iterations, sol.H, sol.chi2
+    res = np.array([axyb_residual_jacobians(A[j], X, B[j], Y)[0] for j in range(n)])
+    observability(H, AXYB_LABELS, max_condition=max_condition, what='AX=YB', remedy=_REMEDY)
     dof = 6 * n - 12
-    cov = np.linalg.inv(H)
+    cov = sol.cov
     if not weighted:
         cov = cov * chi2 / max(dof, 1)
     return HandEye(X=X, Y=Y, cov=0.5 * (cov + cov.T), chi2=chi2 if weighted else float('nan'),
@@ -246,28 +251,25 @@ def refine_axyb(A, B, X0, Y0, *, cov_A=None, cov_B=None, max_iter: int = 30,
                    condition=condition, residuals=res, iterations=it)
 
 
-def _axyb_normal(A, B, X, Y, cA, cB, weighted):
-    H = np.zeros((12, 12))
-    g = np.zeros(12)
-    chi2 = 0.0
-    res = []
+def _axyb_whitened(A, B, X, Y, cA, cB, weighted):
+    """The engine's rows of AX=YB: (J (6N, 12), r (6N,), groups), each pair's residual
+    whitened by its covariance propagated from those of A_j and B_j (unit without)."""
+    Js, rs = [], []
     for j in range(A.shape[0]):
         r, JX, JY, JA, JB = axyb_residual_jacobians(A[j], X, B[j], Y)
         if weighted:
-            C = np.zeros((6, 6))
+            C = np.eye(6) * 1e-30
             if cA is not None:
                 C += JA @ cA[j] @ JA.T
             if cB is not None:
                 C += JB @ cB[j] @ JB.T
-            W = np.linalg.inv(C + np.eye(6) * 1e-30)
+            L = np.linalg.cholesky(C)
+            rs.append(np.linalg.solve(L, r))
+            Js.append(np.linalg.solve(L, np.hstack([JX, JY])))
         else:
-            W = np.eye(6)
-        J = np.hstack([JX, JY])
-        H += J.T @ W @ J
-        g += J.T @ W @ r
-        chi2 += float(r @ W @ r)
-        res.append(r)
-    return H, g, chi2, np.array(res)
+            rs.append(r)
+            Js.append(np.hstack([JX, JY]))
+    return np.vstack(Js), np.concatenate(rs), np.repeat(np.arange(A.shape[0]), 6)
 
 
 def solve_axyb(A, B, *, cov_A=None, cov_B=None, max_condition: float = 1e6,

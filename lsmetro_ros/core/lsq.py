@@ -19,9 +19,9 @@ halving; the step solves ``H d = -g``, ``H = J^T J``, ``g = J^T r``).  The datum
 problem whose normal matrix has a known null space (a free network) is either ``fixed``
 (indices held at their start) or ``inner`` constraints (an (n, d) basis ``G`` of the null
 space: the minimum-norm solution and the free-network covariance
-``(H + G G^T)^-1 - G G^T`` with orthonormal ``G``).  Covariances: the whole ``H^-1`` with
-the dense back end, only the requested ``blocks`` (``(start, size)`` of the unknowns) with
-the sparse one (one sparse LU, solved for those columns).
+``H^+ = (H + s G G^T)^-1 - G G^T / s`` with orthonormal ``G``).  Covariances: the whole
+``H^-1`` with the dense back end, only the requested ``blocks`` (``(start, size)`` of the
+unknowns) with the sparse one (one sparse LU, solved for those columns).
 
 :func:`snoop` is Baarda's data snooping on a solution: per row the w-test
 ``w_i = v_i / sqrt(q_vv,i)`` (whitened residual over its redundancy; standard normal without
@@ -225,7 +225,9 @@ def solve(residuals, retract, x0, *, backend: str = 'dense', max_iter: int = 30,
         if np.max(np.abs(step * d)) < tol or abs(chi2_old - chi2) < 1e-12 * max(chi2, 1):
             break
     else:
-        raise ConvergenceError(f'{what} did not converge in {max_iter} iterations')
+        err = ConvergenceError(f'{what} did not converge in {max_iter} iterations')
+        err.state, err.H = x, H     # where it stopped: the caller may diagnose why
+        raise err
     cond = _condition(H, G) if backend == 'dense' or n <= 2000 else float('nan')
     if cond > max_condition:
         raise PoorlyDetermined(what, 'the normal matrix is near singular', '',
@@ -238,8 +240,9 @@ def solve(residuals, retract, x0, *, backend: str = 'dense', max_iter: int = 30,
                     datum=G if G is not None else fixed)
     if backend == 'dense':
         Hd = H.copy()
-        if G is not None:
-            Q = np.linalg.inv(Hd + G @ G.T) - G @ G.T
+        if G is not None:   # (H + s G G^T)^-1 = H^+ + G G^T / s (s: H's scale)
+            sc = float(np.trace(Hd)) / Hd.shape[0]
+            Q = np.linalg.inv(Hd + sc * G @ G.T) - G @ G.T / sc
         else:
             Q = np.linalg.inv(Hd)
             if fixed is not None:

@@ -39,9 +39,10 @@ from scipy.sparse.csgraph import connected_components
 from scipy.stats import chi2 as _chi2
 from scipy.stats import norm as _norm
 
+from lsmetro_ros.core.observability import describe_direction
 from lsmetro_ros.core.registration import rigid_transform
 from lsmetro_ros.core.se3 import as_points, boxplus, invert, skew
-from lsmetro_ros.errors import ConvergenceError, DegenerateError, InputError
+from lsmetro_ros.errors import ConvergenceError, DegenerateError, InputError, PoorlyDetermined
 
 __all__ = [
     'spherical_from_cartesian', 'cartesian_from_spherical', 'spherical_jacobian',
@@ -50,6 +51,9 @@ __all__ = [
 ]
 
 OBS_NAMES = ('range', 'az', 'el')
+#: Condition (correlation form) of the reduced station system above which the stations'
+#: poses are refused as poorly determined (the shipped fields give 1e2-1e4).
+MAX_CONDITION = 1e10
 
 
 # ---------------------------------------------------------------- spherical coordinates
@@ -216,7 +220,7 @@ class _SchurSystem:
     """
 
     def __init__(self, Nss, Nxx_diag, bar_blocks, pair_slot, pair_gcp, pair_blk, bs, bx,
-                 groups, gcp_names):
+                 groups, gcp_names, free_labels=None):
         self.nf = F = Nss.shape[0] // 6
         self.ng = N = Nxx_diag.shape[0]
         _, groups = np.unique(groups, return_inverse=True)
@@ -266,8 +270,9 @@ class _SchurSystem:
                 bad = [n for n in range(D.shape[0])
                        if np.linalg.eigvalsh(D[n]).min() <= 1e-12 * np.abs(D[n]).max()]
                 names = [gcp_names[i] for i in cl['members'][bad[0] if bad else 0]]
-                raise DegenerateError(f'GCP(s) {names} not determined by the observations '
-                                      '(seen from too few stations or directions)') from None
+                raise PoorlyDetermined(f'GCP(s) {names}', 'unobservable: their position is not '
+                                       'determined by the observations', 'measure them from '
+                                       'more stations or directions') from None
             cl['Ninv'] = inv = np.linalg.inv(D)
             sz = cl['size']
             inv4 = inv.reshape(-1, sz, 3, sz, 3)
@@ -319,9 +324,33 @@ class _SchurSystem:
             try:
                 self.cho = scipy.linalg.cho_factor(self.Sred)
             except np.linalg.LinAlgError:
-                raise DegenerateError('station poses are not determined (a station sees too '
-                                      'few GCPs, or they are collinear)') from None
+                raise PoorlyDetermined('station poses', 'unobservable: the reduced normal '
+                                       'matrix is singular (a station sees too few GCPs, or '
+                                       'they are collinear)', 'measure at least 3 '
+                                       'non-collinear GCPs from every station') from None
+            self._check_conditioning(free_labels)
         self.bs, self.bx = bs, bx
+
+    def _check_conditioning(self, labels, max_condition: float = MAX_CONDITION):
+        """PoorlyDetermined when the reduced station system (correlation form) is nearly
+        singular, naming the station and direction of its weakest eigenvector."""
+        D = np.sqrt(np.maximum(np.diag(self.Sred), 1e-300))
+        ev, V = np.linalg.eigh(self.Sred / np.outer(D, D))
+        cond = float(ev[-1] / max(ev[0], 1e-300))
+        self.condition = cond
+        if cond <= max_condition:
+            return
+        v = (V[:, 0] / D).reshape(-1, 6)
+        k = int(np.argmax(np.linalg.norm(v, axis=1)))
+        tr, rot = v[k, :3], v[k, 3:]
+        kind, vec = ('translation', tr) if np.linalg.norm(tr) >= np.linalg.norm(rot) \
+            else ('rotation', rot)
+        name = labels[k] if labels is not None else f'free station {k}'
+        raise PoorlyDetermined(f'station {name}', describe_direction(vec, kind, 'world'),
+                               'measure GCPs spread in all three directions from it (and '
+                               'tie it to more shared GCPs)',
+                               detail=f'condition of the station system {cond:.3g} > '
+                                      f'{max_condition:.3g}')
 
     def _ninv_apply(self, bx):
         """Nxx^-1 bx for bx (3N,) or (3N, m)."""
@@ -423,7 +452,8 @@ def _build_system(T, X, obs, bars, w_obs, w_bar, free, gcp_names, bars_as_obs=Tr
         bar_blocks.append((bars.i, bars.j, -uu))
     groups = _groups(N, bars)
     system = _SchurSystem(Nss, Nxx, bar_blocks, sk[on], obs.gcp[on], blk, bs.reshape(-1),
-                          bx.reshape(-1), groups, gcp_names)
+                          bx.reshape(-1), groups, gcp_names,
+                          free_labels=[f'tracker_{k + 1}' for k in free])
     return system, v, vb, (rae, Js, Jx)
 
 

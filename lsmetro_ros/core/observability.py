@@ -19,7 +19,8 @@ import numpy as np
 
 from lsmetro_ros.errors import PoorlyDetermined
 
-__all__ = ['describe_direction', 'observability', 'check_pose_sigma', 'check_sigma']
+__all__ = ['describe_direction', 'weakest_direction', 'observability', 'check_pose_sigma',
+           'check_sigma']
 
 
 _AXES = ('x', 'y', 'z')
@@ -41,20 +42,27 @@ def describe_direction(v, kind: str, frame: str = '') -> str:
             else f'rotation about {vs}{where}')
 
 
-def observability(H, labels, *, max_condition: float, what: str, remedy: str) -> float:
-    """The condition of the information matrix ``H`` (correlation form); above
-    ``max_condition`` PoorlyDetermined naming the unknowns of its weakest eigenvector
-    (``labels``: one name per unknown)."""
+def weakest_direction(H, labels) -> tuple[str, float]:
+    """('the combination of ... is undetermined', condition) of an information matrix ``H``
+    (correlation form): the unknowns (``labels``) of its weakest eigenvector."""
     H = np.asarray(H, float)
     D = np.sqrt(np.maximum(np.diag(H), 1e-300))
     ev, V = np.linalg.eigh(H / np.outer(D, D))
     cond = float(ev[-1] / max(ev[0], 1e-300))
+    v = V[:, 0] / D
+    v = v / np.linalg.norm(v)
+    top = np.argsort(-np.abs(v))[:3]
+    names = ', '.join(f'{labels[i]}' for i in top if abs(v[i]) > 0.2)
+    return f'the combination of {names} is undetermined', cond
+
+
+def observability(H, labels, *, max_condition: float, what: str, remedy: str) -> float:
+    """The condition of the information matrix ``H`` (correlation form); above
+    ``max_condition`` PoorlyDetermined naming the unknowns of its weakest eigenvector
+    (``labels``: one name per unknown)."""
+    direction, cond = weakest_direction(H, labels)
     if cond > max_condition:
-        v = V[:, 0] / D
-        v = v / np.linalg.norm(v)
-        top = np.argsort(-np.abs(v))[:3]
-        names = ', '.join(f'{labels[i]}' for i in top if abs(v[i]) > 0.2)
-        raise PoorlyDetermined(what, f'the combination of {names} is undetermined', remedy,
+        raise PoorlyDetermined(what, direction, remedy,
                                detail=f'condition {cond:.3g} > {max_condition:.3g}')
     return cond
 

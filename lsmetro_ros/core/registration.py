@@ -13,8 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from lsmetro_ros.core.observability import describe_direction
 from lsmetro_ros.core.se3 import as_points, boxplus, make_transform
-from lsmetro_ros.errors import DegenerateError, InputError
+from lsmetro_ros.errors import DegenerateError, InputError, PoorlyDetermined
 
 
 def _gate(points_b, points_a, weights):
@@ -223,11 +224,13 @@ def weighted_rigid(points_b, points_a, *, cov_b=None, cov_a=None, T0=None, max_i
     H = registration_normal_matrix(T, pb, Ca, Cb)
     # geometric condition: the rotation about the points' main axis is undetermined as they
     # become collinear (weights' anisotropy is not a defect, so it is not counted)
-    sv = np.linalg.svd(pb - pb.mean(0), compute_uv=False)
+    _, sv, Vt = np.linalg.svd(pb - pb.mean(0), full_matrices=False)
     cond = float((sv[0] / max(sv[1], 1e-300)) ** 2)
     if cond > max_condition:
-        raise DegenerateError(f'registration poorly determined: condition {cond:.3g} > '
-                              f'{max_condition:.3g} (points nearly collinear)')
+        raise PoorlyDetermined('registration', describe_direction(Vt[0], 'rotation', 'b')
+                               + ' (the points are nearly collinear along it)',
+                               'add points off that line',
+                               detail=f'condition {cond:.3g} > {max_condition:.3g}')
     cov = np.linalg.inv(H)
     chi2 = float(np.einsum('ni,nij,nj->', r, W, r))
     dof = 3 * n - 6

@@ -29,9 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lsmetro_ros.core.observability import describe_direction
 from lsmetro_ros.core.registration import umeyama
 from lsmetro_ros.core.se3 import as_points, make_transform
-from lsmetro_ros.errors import ConvergenceError, DegenerateError, InputError
+from lsmetro_ros.errors import ConvergenceError, DegenerateError, InputError, PoorlyDetermined
 
 __all__ = ['SimilarityResult', 'chen_rotation', 'chen_angles', 'chen_model', 'chen_similarity']
 
@@ -133,7 +134,7 @@ class SimilarityResult:
 
 def chen_similarity(points_l, points_w, *, X0=None, P=None, tol: float = 1e-5,
                     max_iter: int = 200, scale_covariance: bool | None = None,
-                    start: str = 'given') -> SimilarityResult:
+                    start: str = 'given', max_condition: float = 1e6) -> SimilarityResult:
     """Estimate ``xi_W = k R xi_L + T`` from N >= 3 non-collinear correspondences.
 
     points_l, points_w : (N, 3), local and world coordinates (m).
@@ -142,6 +143,8 @@ def chen_similarity(points_l, points_w, *, X0=None, P=None, tol: float = 1e-5,
     tol : the paper's threshold on |delta| (1e-5).
     scale_covariance : multiply the covariance by the variance factor (default: when P is
         not given).
+    max_condition : ``(s1 / s2)^2`` of the centred local points above which the rotation
+        about their main axis is refused as poorly determined (as core.registration).
     """
     pl = as_points(points_l, 'points_l')
     pw = as_points(points_w, 'points_w')
@@ -150,9 +153,16 @@ def chen_similarity(points_l, points_w, *, X0=None, P=None, tol: float = 1e-5,
     n = pl.shape[0]
     if n < 3:
         raise DegenerateError(f'7-parameter similarity needs at least 3 points, got {n}')
-    sv = np.linalg.svd(pl - pl.mean(0), compute_uv=False)
+    _, sv, Vt = np.linalg.svd(pl - pl.mean(0), full_matrices=False)
     if sv[1] < 1e-9 * max(sv[0], 1e-300):
         raise DegenerateError('7-parameter similarity: points are collinear')
+    cond = float((sv[0] / sv[1]) ** 2)
+    if cond > max_condition:
+        raise PoorlyDetermined('7-parameter similarity',
+                               describe_direction(Vt[0], 'rotation', 'local')
+                               + ' (the points are nearly collinear along it)',
+                               'add points off that line',
+                               detail=f'condition {cond:.3g} > {max_condition:.3g}')
     if P is None:
         Pm = np.eye(3 * n)
     else:

@@ -114,8 +114,18 @@ def test_axyb_noisy_one_axis_refused_not_linalgerror():
         solve_axyb(An, Bn, cov_A=cA, cov_B=cB)
     assert 'translation along z' in str(ei.value) and 'two axes' in str(ei.value)
     # the gate is what stops it: without it the estimate is off by far more than its data
-    he = solve_axyb(An, Bn, cov_A=cA, cov_B=cB, max_information_condition=np.inf)
-    assert np.linalg.norm(boxminus(he.X, X)[:3]) > 5e-3
+    # (or the refinement wanders)
+    _ungated_is_bad(An, Bn, cA, cB, X, 5e-3)
+
+
+def _ungated_is_bad(An, Bn, cA, cB, X, err):
+    from lsmetro_ros.errors import ConvergenceError
+
+    try:
+        he = solve_axyb(An, Bn, cov_A=cA, cov_B=cB, max_information_condition=np.inf)
+    except ConvergenceError:
+        return
+    assert np.linalg.norm(boxminus(he.X, X)[:3]) > err
 
 
 def test_axyb_tiny_rotations_refused():
@@ -124,8 +134,7 @@ def test_axyb_tiny_rotations_refused():
         rng, lambda r, n: [r.normal(size=3) * np.radians(0.1) for _ in range(n)])
     with pytest.raises(PoorlyDetermined, match='poorly determined'):
         solve_axyb(An, Bn, cov_A=cA, cov_B=cB)
-    he = solve_axyb(An, Bn, cov_A=cA, cov_B=cB, max_information_condition=np.inf)
-    assert np.linalg.norm(boxminus(he.X, X)[:3]) > 2e-3
+    _ungated_is_bad(An, Bn, cA, cB, X, 2e-3)
 
 
 def test_axyb_well_spread_rotations_pass():
@@ -218,3 +227,64 @@ def test_igps_no_tracker_one_axis_simulated_cell(tmp_path):
     with pytest.raises(PoorlyDetermined, match='poorly determined'):
         calibrate('igps-no-tracker', data)
     assert calibrate('igps-tracker', data).poorly_determined is None
+
+
+def _network_with_collinear_station(offset=0.0):
+    """make_network's field, but tracker_3 sees only 3 GCPs on one line (``offset`` m off
+    it for the middle one)."""
+    import lsmetro_ros.core.network as nw
+    from lsmetro_ros.core.network_synth import make_network
+
+    net = make_network(seed=0)
+    T, X = net.T_world_tracker, net.X_world.copy()
+    u = np.array([0.6, 0.8, 0.0])
+    X[1] = X[0] + 0.5 * u + offset * np.array([0.0, 0.0, 1.0])
+    X[2] = X[0] + 1.0 * u
+    rng = np.random.default_rng(0)
+    st, gc = [], []
+    for k in range(T.shape[0]):
+        idx = np.arange(3) if k == 2 else np.arange(len(X))
+        st.append(np.full(idx.size, k))
+        gc.append(idx)
+    st, gc = np.concatenate(st), np.concatenate(gc)
+    p = np.einsum('mji,mj->mi', T[st, :3, :3], X[gc] - T[st, :3, 3])
+    rae = nw.spherical_from_cartesian(p)
+    sigma = np.tile([1e-5, 1e-5, 1e-5], (st.size, 1))
+    obs = nw.TrackerObservations(st, gc, rae + rng.normal(size=rae.shape) * sigma, sigma)
+    return nw, obs, T, X
+
+
+def test_network_station_on_collinear_gcps_refused():
+    nw, obs, T, X = _network_with_collinear_station()
+    with pytest.raises(PoorlyDetermined, match='poorly determined') as ei:
+        nw.adjust_bundle(obs, nw.Bars.empty(), T, X, snooping=False)
+    msg = str(ei.value)
+    assert 'tracker_3' in msg or 'unobservable' in msg, msg
+
+
+def test_network_well_spread_station_passes():
+    nw, obs, T, X = _network_with_collinear_station(offset=0.3)
+    r = nw.adjust_bundle(obs, nw.Bars.empty(), T, X, snooping=False)
+    assert np.all(np.isfinite(r.cov_station))
+
+
+def _nearly_collinear(rng, off):
+    s = np.linspace(0, 1.0, 6)
+    pl = np.c_[s, off * np.cos(7 * s), off * np.sin(5 * s)]
+    R = pose_from_xi(np.r_[0, 0, 0, 0.3, -0.2, 0.5])
+    pw = pl @ R[:3, :3].T + [1.0, 2.0, 3.0] + rng.normal(0, 1e-5, pl.shape)
+    return pl, pw
+
+
+def test_similarity_and_registration_on_nearly_collinear_points_refused():
+    from lsmetro_ros.core.registration import weighted_rigid
+    from lsmetro_ros.core.similarity import chen_similarity
+
+    pl, pw = _nearly_collinear(np.random.default_rng(0), 1e-4)
+    with pytest.raises(PoorlyDetermined, match='poorly determined: rotation about the x'):
+        chen_similarity(pl, pw, start='umeyama')
+    with pytest.raises(PoorlyDetermined, match='poorly determined: rotation about the x'):
+        weighted_rigid(pl, pw, cov_a=np.eye(3) * 1e-10)
+    pl, pw = _nearly_collinear(np.random.default_rng(0), 0.1)
+    assert abs(chen_similarity(pl, pw, start='umeyama').scale - 1) < 1e-3
+    assert weighted_rigid(pl, pw, cov_a=np.eye(3) * 1e-10).variance_factor > 0
