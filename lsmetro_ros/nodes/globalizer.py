@@ -22,9 +22,10 @@ import os
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 import struct
 import time
-from pathlib import Path
+from collections import deque
 
-from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 
 from lsmetro_ros.core import _affine_jit
@@ -36,88 +37,73 @@ from lsmetro_ros.nodes._serialized import (
     take_in_place,
 )
 
-DEFAULTS = {
-    'calibration_file': '',
-    'field_file': '',
-    'cloud_topic': '/scanner/points',
-    'pose_topic': '/tracker/ics_pose',
-    'output_topic': '/global/points',
-    'pose_output_topic': '/global/scanner_pose',
-    'info_topic': '/scanner/info',
-    'scanner_frame': 'scanner',
-    'world_frame': 'world',
-    'output_precision': 'float64',
-    'uncertainty': 'none',
-    'scanner_sigma_m': 0.0,
-    'max_pose_gap_s': 3.0,
-    'exposure_s': 0.0,
-    'stability_translation_m': 200e-6,
-    'stability_rotation_rad': 2e-3,
-    'stability_chi2': 22.46,
-    'max_wait_s': 2.0,
-    'max_pending': 16,
-    'pose_history_s': 10.0,
-    'publish_scanner_pose': True,
-    'diagnostics_period_s': 1.0,
-    'reload_check_period_s': 1.0,
-    'depth': 10,
-    'compute_threads': _affine_jit.DEFAULT_THREADS,
+_P = C.Param
+PARAMS = {
+    'calibration_file': _P('', 'T_ics_scanner (lsmetro calibrate), required; a change '
+                           'reloads it'),
+    'field_file': _P('', 'T_world_station of each station (lsmetro field build), required; '
+                     'a change reloads it'),
+    'cloud_topic': _P('/scanner/points', 'input clouds (scanner frame)', read_only=True,
+                      check=C.TOPIC),
+    'pose_topic': _P('/tracker/ics_pose', 'pose stream of ics (/igps/sensor_pose for the '
+                     'iGPS)', read_only=True, check=C.TOPIC),
+    'output_topic': _P('/global/points', 'world-frame clouds', read_only=True, check=C.TOPIC),
+    'pose_output_topic': _P('/global/scanner_pose', 'T_world_scanner of each output cloud',
+                            read_only=True, check=C.TOPIC),
+    'info_topic': _P('/scanner/info', 'scan info (exposure per scan)', read_only=True,
+                     check=C.TOPIC),
+    'scanner_frame': _P('scanner', 'frame_id the input clouds must have'),
+    'world_frame': _P('world', 'frame_id of the outputs'),
+    'output_precision': _P('float64', 'type of the output x y z', choices=('float64',
+                                                                           'float32')),
+    'uncertainty': _P('none', 'per-point uncertainty fields of the output',
+                      choices=('none', 'sigma', 'covariance')),
+    'scanner_sigma_m': _P(0.0, 'isotropic scanner noise in the uncertainty fields (m)',
+                          '[0, 1]'),
+    'max_pose_gap_s': _P(3.0, 'bracketing poses of a cloud at most this far apart (s)',
+                         '(0, 3600]'),
+    'exposure_s': _P(0.0, 'exposure time when /scanner/info does not give it (s)',
+                     '[0, 60]'),
+    'stability_translation_m': _P(200e-6, 'pose motion allowed around the exposure (m)',
+                                  '[0, 1000]'),
+    'stability_rotation_rad': _P(2e-3, 'pose rotation allowed around the exposure (rad)',
+                                 '[0, 3.2]'),
+    'stability_chi2': _P(22.46, 'Mahalanobis limit of that motion; 0 = off', '[0, 1e9]'),
+    'max_wait_s': _P(2.0, 'wait for the pose after the exposure at most this long (wall s)',
+                     '[0, 3600]'),
+    'max_pending': _P(16, 'clouds waiting for their pose at most', '[1, 100000]'),
+    'pose_history_s': _P(10.0, 'pose history kept behind the newest pose (s)', '(0, 3600]',
+                         read_only=True),
+    'publish_scanner_pose': _P(True, 'publish T_world_scanner of each cloud'),
+    'diagnostics_period_s': _P(1.0, 'period of the /diagnostics status (s)', '[0.01, 3600]',
+                               read_only=True),
+    'reload_check_period_s': _P(1.0, 'period of the file replacement check (s); 0 = never',
+                                '[0, 3600]', read_only=True,
+                                check=(lambda v: v == 0 or v >= 0.01, '0 or >= 0.01')),
+    'depth': _P(10, 'reliable keep-last depth of the cloud topics', '[1, 100000]',
+                read_only=True),
+    'compute_threads': _P(_affine_jit.DEFAULT_THREADS, 'threads of the compiled point loop; '
+                          '0 = one per core', '[0, 1024]', read_only=True),
+    'max_pose_lead_s': _P(1.0, "a pose stamped more than this ahead of the node's clock is "
+                          'rejected (s)', '[0, 3600]'),
+    'health_window_s': _P(10.0, 'window of the drop ratio of the health status (s)',
+                          '(0, 3600]'),
+    'drop_warn_ratio': _P(0.01, 'health WARN above this drop ratio over the window',
+                          '[0, 1]'),
+    'drop_error_ratio': _P(0.2, 'health ERROR above this drop ratio over the window',
+                           '[0, 1]'),
+    'clock_timeout_s': _P(2.0, 'with use_sim_time, health WARN when no /clock arrived for '
+                          'this long (wall s)', '(0, 600]'),
 }
 _PRECISION = {'float64': 'f8', 'float32': 'f4'}
+#: keep-last depth of the /scanner/info subscription
+INFO_DEPTH = 10000
 
 
-DDS_PROFILE = 'lsmetro_fastdds.xml'
-
-
-def dds_profile_path() -> Path | None:
-    """The package's Fast DDS transport profile (config/dds/), installed or in the source tree."""
-    from lsmetro_ros.sim.scenario import config_dir
-
-    path = config_dir() / 'dds' / DDS_PROFILE
-    return path if path.is_file() else None
-
-
-def dds_profile_env() -> dict[str, str]:
-    """``FASTDDS_DEFAULT_PROFILES_FILE`` of the package's profile, unless the user chose one
-    (``FASTDDS_DEFAULT_PROFILES_FILE`` set) or opted out (``LSMETRO_DDS_PROFILE=none``),
-    or the RMW is not Fast DDS; ``LSMETRO_DDS_PROFILE=PATH`` picks another file."""
-    choice = os.environ.get('LSMETRO_DDS_PROFILE', '')
-    if choice == 'none' or 'FASTDDS_DEFAULT_PROFILES_FILE' in os.environ:
-        return {}
-    if os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
-        return {}
-    path = Path(choice) if choice else dds_profile_path()
-    return {'FASTDDS_DEFAULT_PROFILES_FILE': str(path)} if path else {}
-
-
-def apply_dds_profile() -> None:
-    """Put :func:`dds_profile_env` into this process' environment (before ``rclpy.init``),
-    and :func:`tune_malloc` (unless ``LSMETRO_MALLOC_TUNING=0``)."""
-    os.environ.update(dds_profile_env())
-    if os.environ.get('LSMETRO_MALLOC_TUNING', '1') != '0':
-        tune_malloc()
-
-
-def tune_malloc() -> bool:
-    """Keep big buffers on glibc's heap (no ``mmap`` per allocation, no trimming): every
-    30 MB message that rclpy and the RMW allocate per cloud (the received bytes, the
-    ``std::string`` of a serialised publish) then reuses warm pages instead of page-faulting
-    fresh ones. Returns False where glibc's ``mallopt`` is not available."""
-    import ctypes
-    import ctypes.util
-
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library('c') or 'libc.so.6')
-        m_trim_threshold, m_mmap_max = -1, -4
-        ok = libc.mallopt(m_mmap_max, 0) == 1
-        ok = libc.mallopt(m_trim_threshold, 1 << 30) == 1 and ok
-        return ok
-    except (OSError, AttributeError):
-        return False
-
-
-def load_extrinsics(calibration_file: str, field_file: str) -> G.Extrinsics:
-    """Read both files (raises :class:`lsmetro_ros.errors.FileFormatError` naming the file)."""
+def load_extrinsics(calibration_file: str, field_file: str, *, scanner_frame: str = 'scanner',
+                    world_frame: str = 'world') -> G.Extrinsics:
+    """Read both files (raises :class:`lsmetro_ros.errors.FileFormatError` naming the file);
+    the calibration must be ``ics -> scanner_frame``, the field's world ``world_frame``."""
     from lsmetro_ros.errors import FileFormatError
     from lsmetro_ros.io.extrinsics import read_calibration, read_field
 
@@ -125,7 +111,8 @@ def load_extrinsics(calibration_file: str, field_file: str) -> G.Extrinsics:
         raise FileFormatError('<calibration_file>', 'parameter calibration_file is not set')
     if not field_file:
         raise FileFormatError('<field_file>', 'parameter field_file is not set')
-    return G.Extrinsics.from_files(read_calibration(calibration_file), read_field(field_file),
+    return G.Extrinsics.from_files(read_calibration(calibration_file, child=scanner_frame),
+                                   read_field(field_file, world_frame=world_frame),
                                    {'calibration_file': calibration_file,
                                     'field_file': field_file})
 
@@ -148,15 +135,19 @@ class GlobalizerNode(Node):
         from sensor_msgs.msg import PointCloud2
         from std_msgs.msg import String
 
-        C.use_sim_time_by_default(self)
-        p = self.p = C.declare_params(self, DEFAULTS)
-        for k, v in p.items():
-            self._check_param(k, v)
-        ext = load_extrinsics(p['calibration_file'], p['field_file'])  # refuses to start
+        self._sim_time = C.use_sim_time_by_default(self)
+        p = self.p = C.declare_params(self, PARAMS, apply=self._apply_params)
+        ext = load_extrinsics(p['calibration_file'], p['field_file'],  # refuses to start
+                              scanner_frame=p['scanner_frame'], world_frame=p['world_frame'])
         self._file_keys = {k: _file_key(v) for k, v in ext.sources.items()}
-        self.core = G.Globalizer(ext, self._config(), emit=self._emit, on_drop=self._on_drop)
+        self.core = G.Globalizer(ext, self._config(), emit=self._emit, on_drop=self._on_drop,
+                                 on_reset=self._on_reset)
         self.diag = C.Diagnostics(self, 'globalizer')
         self.diag.counters = self.core.counters     # the core's counters, published as is
+        self._t_start = time.monotonic()
+        self._last_clock_wall: float | None = None   # wall time of the last /clock
+        self._health_samples: deque = deque()      # (wall s, published, cloud drops)
+        self._reload_problem = ''
         self._last_log = 0.0
         self._unlogged: dict[str, int] = {}
         self._timing = bool(os.environ.get('LSMETRO_GLOBALIZER_TIMING'))
@@ -165,19 +156,28 @@ class GlobalizerNode(Node):
         self.pub = self.create_publisher(PointCloud2, p['output_topic'], C.qos_subscriber(depth))
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, p['pose_output_topic'],
                                               C.qos_subscriber(depth))
+        events = SubscriptionEventCallbacks(message_lost=self._on_message_lost)
         take_in_place(self.create_subscription(PointCloud2, p['cloud_topic'], self._on_cloud,
-                                               C.qos_subscriber(depth), raw=True))
+                                               C.qos_subscriber(depth), raw=True,
+                                               event_callbacks=events))
         self.create_subscription(PoseWithCovarianceStamped, p['pose_topic'], self._on_pose,
                                  C.qos_subscriber(1000), raw=True)
-        self.create_subscription(String, p['info_topic'], self._on_info, C.qos_subscriber(100))
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.create_timer(0.05, self._expire)
-        self.create_timer(float(p['diagnostics_period_s']), self._publish_diagnostics)
+        # the announcements are how lost clouds are counted: a queue deep enough that no
+        # overload overwrites them (a few hundred bytes each; 100 lost a third at 5x)
+        self.create_subscription(String, p['info_topic'], self._on_info,
+                                 C.qos_subscriber(INFO_DEPTH))
+        if self._sim_time:     # the clock's arrival (health) and its jumps back (reset)
+            from rosgraph_msgs.msg import Clock as ClockMsg
+
+            self.create_subscription(ClockMsg, '/clock', self._on_clock, C.qos_clock(10))
+        # expiry, diagnostics and file checks on the wall clock: in sim time without /clock
+        # the node's own timers would never fire (clouds waiting forever, no diagnostics)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.05, self._expire, clock=wall)
+        self.create_timer(float(p['diagnostics_period_s']), self._publish_diagnostics,
+                          clock=wall)
         if p['reload_check_period_s'] > 0:
-            self.create_timer(float(p['reload_check_period_s']), self._check_files)
-        self.diag.set(C.Diagnostics.OK, 'running')
-        if p['compute_threads'] < 0:
-            raise LsmetroError(f"compute_threads: expected >= 0, got {p['compute_threads']}")
+            self.create_timer(float(p['reload_check_period_s']), self._check_files, clock=wall)
         _affine_jit.set_threads(p['compute_threads'])
         # load the compiled point loop now (numba's cache, filled by scripts/setup.sh: about
         # a second), not in a thread: a compiler thread holding the GIL could delay a
@@ -205,16 +205,8 @@ class GlobalizerNode(Node):
             max_motion_rad=float(p['stability_rotation_rad']),
             max_chi2=float(p['stability_chi2']) if p['stability_chi2'] > 0 else float('inf'),
             max_pending=int(p['max_pending']),
-            pose_history_ns=int(float(p['pose_history_s']) * 1e9))
-
-    @staticmethod
-    def _check_param(name, value) -> None:
-        if name == 'output_precision' and value not in _PRECISION:
-            raise LsmetroError(f"output_precision: expected 'float64' or 'float32', got "
-                               f"{value!r}")
-        if name == 'uncertainty' and value not in ('none', 'sigma', 'covariance'):
-            raise LsmetroError(f"uncertainty: expected 'none', 'sigma' or 'covariance', got "
-                               f"{value!r}")
+            pose_history_ns=int(float(p['pose_history_s']) * 1e9),
+            max_pose_lead_ns=int(float(p['max_pose_lead_s']) * 1e9))
 
     # --- drops and outputs ----------------------------------------------------------------
 
@@ -228,6 +220,23 @@ class GlobalizerNode(Node):
                                       f'{detail or G.REASONS.get(reason, "")}')
             self._unlogged.clear()
             self._last_log = now
+
+    def _on_reset(self, why: str) -> None:
+        self.get_logger().warning(f'{why}: pose buffer and waiting clouds reset')
+
+    def _on_message_lost(self, info) -> None:
+        """Clouds the RMW reports lost before they reached this node's queue (the QoS
+        message-lost event). Where ``/scanner/info`` announces the scans, their
+        announcements count every lost cloud as ``lost`` and this event only some of the
+        same clouds: then it is the diagnostic ``dds_lost``. Without announcements (none
+        taken yet) it is the only count there is: each is a drop, ``dds_lost``."""
+        n = int(info.total_count_change)
+        c = self.core.counters
+        if c.get('announced', 0):
+            c['dds_lost'] = c.get('dds_lost', 0) + n
+        else:
+            for _ in range(n):
+                self.core.drop('dds_lost', 'lost in the DDS input queue (QoS event)')
 
     def _emit(self, out: G.GlobalCloud) -> None:
         t1 = time.perf_counter()
@@ -259,9 +268,19 @@ class GlobalizerNode(Node):
         try:
             info = json.loads(msg.data)
             self.core.set_exposure(int(info['stamp_ns']), int(info['exposure_ns']),
-                                   t_arrival=time.monotonic())
+                                   t_arrival=time.monotonic(), scan_id=info.get('scan_id'))
         except (ValueError, KeyError, TypeError):
             return
+
+    def _on_clock(self, msg) -> None:
+        self._last_clock_wall = time.monotonic()
+        self.core.observe_clock(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+
+    def _now_ns(self) -> int | None:
+        """The node's clock for the pose-lead check; None in sim time before any /clock."""
+        if self._sim_time:
+            return self.core.clock_ns
+        return self.get_clock().now().nanoseconds
 
     def _on_pose(self, raw: bytes) -> None:
         try:
@@ -269,7 +288,7 @@ class GlobalizerNode(Node):
         except G.CloudRejected as e:
             self.core.drop(e.reason, e.detail)
             return
-        self.core.add_pose(stamp_ns, frame, position, q_xyzw, cov)
+        self.core.add_pose(stamp_ns, frame, position, q_xyzw, cov, now_ns=self._now_ns())
 
     def _on_cloud(self, raw) -> None:       # bytes, or a memoryview (in-place take)
         if self._timing:   # wall clock - stamp: meaningful for live wall-clock stamps only
@@ -282,21 +301,19 @@ class GlobalizerNode(Node):
 
     # --- configuration --------------------------------------------------------------------
 
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        new = {x.name: x.value for x in params if x.name in self.p}
-        try:
-            for k, v in new.items():
-                self._check_param(k, v)
-        except LsmetroError as e:
-            return SetParametersResult(successful=False, reason=str(e))
+    def _apply_params(self, new: dict) -> None:
+        """A parameter change (checked against PARAMS already): new files are read first
+        (an error refuses the change, naming the file), then the core's configuration is
+        replaced; the read-only parameters never get here."""
         files = {k: new.get(k, self.p[k]) for k in ('calibration_file', 'field_file')}
         ext = None
         if any(k in new for k in files):
             try:
-                ext = load_extrinsics(files['calibration_file'], files['field_file'])
+                frames = {k: new.get(k, self.p[k]) for k in ('scanner_frame', 'world_frame')}
+                ext = load_extrinsics(files['calibration_file'], files['field_file'], **frames)
             except LsmetroError as e:
                 self.get_logger().error(f'parameter change refused: {e}')
-                return SetParametersResult(successful=False, reason=str(e))
+                raise
         self.p.update(new)
         cfg = self._config()
         if (cfg.precision, cfg.uncertainty) != (self.core.cfg.precision,
@@ -306,7 +323,6 @@ class GlobalizerNode(Node):
         self.core.poses.max_gap_ns = cfg.max_pose_gap_ns
         if ext is not None:
             self._swap(ext, 'parameter change')
-        return SetParametersResult(successful=True)
 
     def _swap(self, ext: G.Extrinsics, why: str) -> None:
         self.core.extrinsics = ext     # a single reference assignment: never half-applied
@@ -320,26 +336,62 @@ class GlobalizerNode(Node):
         if keys == self._file_keys:
             return
         try:
-            ext = load_extrinsics(sources['calibration_file'], sources['field_file'])
+            ext = load_extrinsics(sources['calibration_file'], sources['field_file'],
+                                  scanner_frame=self.p['scanner_frame'],
+                                  world_frame=self.p['world_frame'])
         except LsmetroError as e:
             self._file_keys = keys     # report once per change, keep the old extrinsics
             c = self.core.counters
             c['reload_failed'] = c.get('reload_failed', 0) + 1
-            self.diag.set(C.Diagnostics.WARN, f'reload failed, previous extrinsics kept: {e}')
-            self.get_logger().error(f'reload failed, previous extrinsics kept: {e}')
+            self._reload_problem = f'reload failed, previous extrinsics kept: {e}'
+            self.get_logger().error(self._reload_problem)
             return
-        self.diag.set(C.Diagnostics.OK, 'running')
+        self._reload_problem = ''
         self._swap(ext, 'file replaced')
+
+    def health(self, now: float) -> tuple[int, str]:
+        """Level and message of the status at wall time ``now`` (monotonic s).
+
+        WARN when, in sim time, no ``/clock`` arrived for ``clock_timeout_s``; WARN / ERROR
+        when the clouds dropped or lost over the last ``health_window_s`` are more than
+        ``drop_warn_ratio`` / ``drop_error_ratio`` of the clouds received or lost in it;
+        WARN while a reload failed.
+        """
+        p, core = self.p, self.core
+        level, why = C.Diagnostics.OK, []
+        if self._sim_time:
+            last = self._t_start if self._last_clock_wall is None else self._last_clock_wall
+            if now - last > p['clock_timeout_s']:
+                level = C.Diagnostics.WARN
+                why.append('no /clock ' + ('yet' if self._last_clock_wall is None else
+                                           f'for {now - last:.1f} s') + ' (use_sim_time)')
+        s = self._health_samples
+        s.append((now, core.counters['published'], core.cloud_drops()))
+        while len(s) > 2 and now - s[1][0] >= p['health_window_s']:
+            s.popleft()
+        published, dropped = s[-1][1] - s[0][1], s[-1][2] - s[0][2]
+        ratio = dropped / (published + dropped) if published + dropped else 0.0
+        self.diag.values['drop_ratio'] = round(ratio, 4)
+        if ratio > p['drop_error_ratio'] or ratio > p['drop_warn_ratio']:
+            level = max(level, C.Diagnostics.ERROR if ratio > p['drop_error_ratio']
+                        else C.Diagnostics.WARN)
+            why.append(f'{dropped} of {published + dropped} clouds dropped over the last '
+                       f'{now - s[0][0]:.0f} s ({100 * ratio:.1f} %)')
+        if self._reload_problem:
+            level = max(level, C.Diagnostics.WARN)
+            why.append(self._reload_problem)
+        return level, '; '.join(why) or 'running'
 
     def _publish_diagnostics(self) -> None:
         self.diag.values['pending'] = len(self.core.pending)
         self.diag.values['poses_buffered'] = len(self.core.poses)
+        self.diag.values['announced_waiting'] = len(self.core.announced)
+        self.diag.set(*self.health(time.monotonic()))
         self.diag.publish()
 
 
 def main(args=None) -> int:
-    apply_dds_profile()
-    return C.run_node(GlobalizerNode, args)
+    return C.run_node(GlobalizerNode, args)     # with nodes/_dds.prepare
 
 
 if __name__ == '__main__':

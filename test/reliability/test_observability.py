@@ -74,11 +74,7 @@ def test_igps_no_tracker_one_axis_accepted_result_is_marked_and_was_wrong():
     """With accept_poorly_determined the result comes back marked; it is far off the truth
     (what the refusal protects against)."""
     data = igps_run(np.random.default_rng(0), one_axis=True)
-    try:
-        r = calibrate('igps-no-tracker', data, accept_poorly_determined=True)
-    except PoorlyDetermined as e:   # the AX=YB solve itself refused: nothing to accept
-        assert 'AX=YB' in str(e)
-        return
+    r = calibrate('igps-no-tracker', data, accept_poorly_determined=True)
     assert r.poorly_determined and 'poorly determined' in r.poorly_determined
     assert r.report['poorly_determined'] == r.poorly_determined
     err = boxminus(r.T_ics_scanner, X_TRUE)
@@ -170,7 +166,7 @@ def test_sphere_fit_on_usual_caps_passes(half):
 def test_cli_refuses_and_writes_nothing_unless_accepted(tmp_path, monkeypatch, capsys):
     """``lsmetro calibrate igps-no-tracker`` on one-axis views: exit 1, one error line, no
     file; with --accept-poorly-determined the file carries ``poorly_determined``."""
-    import lsmetro_ros.cli.calibrate as cc
+    import lsmetro_ros.pipeline.calibrate as cc
     from lsmetro_ros.cli import main
     from lsmetro_ros.io.fileio import load_yaml
 
@@ -178,7 +174,7 @@ def test_cli_refuses_and_writes_nothing_unless_accepted(tmp_path, monkeypatch, c
     bag = tmp_path / 'bag'
     bag.mkdir()
     (bag / 'metadata.yaml').write_text('rosbag2_bagfile_information: {}\n')
-    (bag / 'certificates.yaml').write_text('{}\n')
+    monkeypatch.setattr(cc, 'load_certificates', lambda *a, **k: ({}, 'the test'))
     monkeypatch.setattr(cc, 'read_events', lambda b: [])
     monkeypatch.setattr(cc, 'run_data', lambda *a, **k: data)
     out = tmp_path / 'calib.yaml'
@@ -189,14 +185,8 @@ def test_cli_refuses_and_writes_nothing_unless_accepted(tmp_path, monkeypatch, c
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith('error: ') and 'poorly determined' in err[0]
     assert not out.exists() and not rep.exists()
-    try:
-        rc = main(args + ['--accept-poorly-determined'])
-    except PoorlyDetermined:   # pragma: no cover (main turns it into exit 1)
-        rc = 1
-    if rc == 1:   # the AX=YB solve refused: no estimate exists to be accepted
-        assert not out.exists()
-        return
-    assert rc == 0
+    assert main(args + ['--accept-poorly-determined']) == 0
+    assert 'warning: writing a poorly determined calibration' in capsys.readouterr().err
     cal = load_yaml(out)
     assert 'poorly determined' in cal['poorly_determined']
     assert 'poorly determined' in json.loads(rep.read_text())['poorly_determined']
