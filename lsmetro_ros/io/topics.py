@@ -22,3 +22,12 @@ FEATURES_MARKERS = '/features/markers'
 
 #: the pose streams a scanner cloud can be globalized with (tracker, or iGPS)
 POSE_TOPICS = (TRACKER_ICS_POSE, IGPS_SENSOR_POSE)
+
+#: Topic -> role of a calibration run's records (core/calib_events.py ``ROLES``): core takes
+#: role-keyed records, the caller maps its topics.
+CALIBRATION_STREAMS: dict[str, str] = {
+    TRACKER_MEASUREMENTS: 'tracker_measurements',
+    SCANNER_POINTS: 'scanner_points',
+    ROBOT_MOVING: 'robot_moving',
+    IGPS_RECEIVERS: 'igps_receivers',
+}
