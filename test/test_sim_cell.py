@@ -140,7 +140,10 @@ def test_every_instrument_deterministic(name, instruments):
     for inst in instruments:
         va, vb, vc = (_values(x.events(inst)) for x in (a, b, c))
         np.testing.assert_array_equal(va, vb, err_msg=inst)
-        assert va.shape != vc.shape or np.abs(va - vc).max() > 0, inst
+        # another seed draws other noise, not another rounding: the values move by far more
+        # than the instruments' finest noise (10 um; seeds 11 vs 12: 16 mm rms tracker,
+        # 9.7 mm scanner, 3.4 mm agv_robot), or the event plan itself differs (igps-cal)
+        assert va.shape != vc.shape or np.sqrt(np.mean((va - vc) ** 2)) > 1e-5, inst
 
 
 MINIMAL = """
