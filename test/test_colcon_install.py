@@ -62,6 +62,7 @@ def test_colcon_layout(workspace):
         assert exe.is_file() and os.access(exe, os.X_OK), name
 
 
+@pytest.mark.ros   # the installed simulator runs its nodes through DDS
 def test_installed_nodes_run_like_ros2_run(workspace, tmp_path):
     pytest.importorskip('rclpy')
     lib = workspace / 'install' / 'lsmetro_ros' / 'lib' / 'lsmetro_ros'
