@@ -24,7 +24,7 @@ def _default_graph() -> str:
 
         return str(Path(get_package_share_directory('lsmetro_ros')) / 'config' / 'graphs'
                    / 'cell.yaml')
-    except Exception:  # source tree
+    except (ImportError, LookupError, ValueError):  # no ament index: the source tree
         return str(Path(__file__).resolve().parents[1] / 'config' / 'graphs' / 'cell.yaml')
 
 
@@ -49,6 +49,7 @@ def _nodes(context, *args, **kwargs):
 
 
 def generate_launch_description():
+    """The ``ros2 launch`` entry point: the node graph of ``graph:=``, one process per node."""
     if LaunchDescription is None:
         raise RuntimeError('ros2 launch needs the launch and launch_ros packages; '
                            'without them run: lsmetro launch config/graphs/cell.yaml')

@@ -188,7 +188,7 @@ def test_mcap_bag_read_by_rosbags_and_mcap_identical_bytes(tmp_path):
     # the mcap-ros2-support decoder reads the embedded definitions
     decoded = list(B.read_messages_mcap(bag_dir, topics=['/tracker/ics_pose']))
     assert len(decoded) == 6 and decoded[1][2].header.frame_id == 'tracker_1'
-    assert list(decoded[2][2].pose.covariance)[0] == 10.0
+    assert next(iter(decoded[2][2].pose.covariance)) == 10.0
 
 
 def test_read_messages_and_payloads(tmp_path):
@@ -207,7 +207,7 @@ def test_bag_errors(tmp_path):
     with pytest.raises(FileFormatError, match='no such bag'):
         B.bag_info(tmp_path / 'missing')
     (tmp_path / 'empty').mkdir()
-    with pytest.raises(FileFormatError, match='metadata.yaml'):
+    with pytest.raises(FileFormatError, match=r'metadata\.yaml'):
         B.bag_info(tmp_path / 'empty')
     bag_dir = tmp_path / 'bag'
     _write_sample_bag(bag_dir, np.random.default_rng(5))
@@ -217,7 +217,7 @@ def test_bag_errors(tmp_path):
     f = next(bag_dir.glob('*.mcap'))
     data = f.read_bytes()
     f.write_bytes(data[: len(data) // 2])
-    with pytest.raises(FileFormatError, match='truncated|corrupt|cannot open'):
+    with pytest.raises(FileFormatError, match=r'truncated|corrupt|cannot open'):
         B.bag_info(bag_dir)
     w = B.BagWriter(tmp_path / 'b2').open()
     with pytest.raises(InputError, match='Kilted'):

@@ -39,7 +39,7 @@ def test_hole_centre_recovered_with_covariance():
 def test_circle_fit_known_arc():
     th = np.linspace(0, 2 * np.pi, 40, endpoint=False)
     uv = np.c_[1 + 2 * np.cos(th), -1 + 2 * np.sin(th)]
-    c, r, cov, rms = fit_circle_2d(uv)
+    c, r, _cov, rms = fit_circle_2d(uv)
     assert np.allclose(c, [1, -1]) and r == pytest.approx(2) and rms < 1e-12
 
 

@@ -28,7 +28,7 @@ def test_axyb_jacobians_finite_differences():
     rng = np.random.default_rng(0)
     A, B, X, Y = _pairs(rng, 1)
     X = boxplus(X, rng.normal(0, 1e-2, 6))  # away from the solution: non-zero residual
-    r0, JX, JY, JA, JB = axyb_residual_jacobians(A[0], X, B[0], Y)
+    _r0, JX, JY, JA, JB = axyb_residual_jacobians(A[0], X, B[0], Y)
     h = 1e-6
     for J, which in ((JX, 'X'), (JY, 'Y'), (JA, 'A'), (JB, 'B')):
         for k in range(6):

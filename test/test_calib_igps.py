@@ -28,7 +28,7 @@ def igps_results(igps_run):
 
 @pytest.mark.parametrize('method', ['igps-tracker', 'igps-no-tracker', 'lsmetro'])
 def test_igps_methods_end_to_end(igps_run, igps_results, method):
-    data, truth = igps_run
+    data, _truth = igps_run
     assert data.probe_id is not None and len(data.dwells) >= 8
     r = igps_results[method]
     rep = r.report
@@ -83,7 +83,7 @@ def test_ma_collinear_centres_refused(igps_run):
     assert len(aimed) >= 2
     d = IgpsData(aimed * 2, data.board_nominal, data.board_sigma, data.sphere_radius,
                  data.receivers_nominal, data.probe_id, data.probe_igps, data.T_igps_tracker)
-    with pytest.raises(DegenerateError, match='rotation undetermined|collinear'):
+    with pytest.raises(DegenerateError, match=r'rotation undetermined|collinear'):
         calibrate_igps(d, 'igps-tracker')
 
 

@@ -53,7 +53,7 @@ def test_pose_prior_jacobian_finite_differences():
     Tm = boxplus(adj.poses['A'], rng.normal(0, 0.05, 6))
     adj.pose_prior('A', Tm, np.eye(6))
     idx, npar = adj._index()
-    H, g, _, _ = adj.linearise()
+    _H, g, _, _ = adj.linearise()
     # g = J^T r with W = I: compare with the finite-difference gradient of 0.5 |r|^2
     h = 1e-7
     for k in range(6):

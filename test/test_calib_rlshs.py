@@ -28,7 +28,7 @@ VIRT = [VirtualPoint(0, 2, 5, 0.01), VirtualPoint(1, 3, 4, -0.008)]
 def test_virtual_point_jacobian_finite_differences():
     rng = np.random.default_rng(0)
     P = rng.normal(size=(3, 3))
-    V, J = virtual_point(*P, height=0.3)
+    _V, J = virtual_point(*P, height=0.3)
     h = 1e-7
     for a in range(3):
         for k in range(3):
@@ -43,7 +43,7 @@ def test_constraint_jacobian_finite_differences():
     rng = np.random.default_rng(1)
     X = MNCT + rng.normal(0, 1e-4, MNCT.shape)
     pairs = [(i, j) for i in range(8) for j in range(i + 1, 8)]
-    d, A = distance_constraints(X, pairs, VIRT)
+    _d, A = distance_constraints(X, pairs, VIRT)
     h = 1e-8
     for c in range(X.size):
         e = np.zeros(X.size)

@@ -21,7 +21,7 @@ def test_model_jacobian_and_hessian_finite_differences():
     rng = np.random.default_rng(1)
     X = np.r_[rng.normal(size=3), rng.uniform(-3, 3, 3), 1.2]
     p = rng.normal(size=(4, 3))
-    f, B, W = chen_model(X, p)
+    _f, B, W = chen_model(X, p)
     h = 1e-6
     for i in range(7):
         d = np.zeros(7)
@@ -43,7 +43,7 @@ def _problem(rng, n=6, sigma=1e-5):
 def test_converges_from_any_start_to_the_umeyama_solution():
     rng = np.random.default_rng(2)
     for trial in range(25):
-        T, k, pl, pw = _problem(rng)
+        _T, _k, pl, pw = _problem(rng)
         pw = pw + rng.normal(0, 1e-5, pw.shape)
         X0 = np.r_[rng.normal(0, 5, 3), rng.uniform(-np.pi, np.pi, 3), 1.0]
         res = chen_similarity(pl, pw, X0=X0)
@@ -54,7 +54,7 @@ def test_converges_from_any_start_to_the_umeyama_solution():
 
 def test_covariance_matches_scatter():
     rng = np.random.default_rng(3)
-    T, k, pl, pw_true = _problem(rng, n=8)
+    _T, _k, pl, pw_true = _problem(rng, n=8)
     sigma = 2e-5
     Xs, covs = [], []
     for _ in range(300):

@@ -33,8 +33,8 @@ def test_bad_files_are_named(tmp_path):
         ex.read_calibration(tmp_path / 'missing.yaml')
     p = tmp_path / 'bad.yaml'
     p.write_text('format: lsmetro-calibration\nversion: 1\nT_ics_scanner: [[1, 0], [0, 1]]\n')
-    with pytest.raises(FileFormatError, match="bad.yaml: key 'T_ics_scanner': expected a 4x4 "
-                       "rigid transform, got shape"):
+    with pytest.raises(FileFormatError, match=r"bad\.yaml: key 'T_ics_scanner': expected a 4x4 "
+                       r"rigid transform, got shape"):
         ex.read_calibration(p)
     p.write_text('format: lsmetro-field\nversion: 7\n')
     with pytest.raises(FileFormatError, match=r"key 'version': expected 1 \(the version this "

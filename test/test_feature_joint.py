@@ -158,7 +158,7 @@ def test_joint_diagonal_blocks_and_a_wrong_calibration():
 def test_joint_covariance_needs_linearised_observations():
     fm = FeatureMap()
     fm.add('sphere', [0, 0, 0], np.eye(3) * 1e-10, 0.006)
-    with pytest.raises(InputError, match='features built by FeatureMap.add_cloud'):
+    with pytest.raises(InputError, match=r'features built by FeatureMap\.add_cloud'):
         joint_covariance(fm.features(), {})
     with pytest.raises(InputError, match="shared\\['calibration'\\]"):
         fm.add_cloud([], np.eye(4), np.eye(6), shared={'calibration': (np.eye(3), np.eye(6))})

@@ -5,7 +5,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _synth import full_size
 
 from lsmetro_ros.core import fieldbuild as fb
 from lsmetro_ros.core import network as nw
@@ -183,7 +182,7 @@ def test_study_reduced_form():
 def test_study_20_seeds_meets_the_targets():
     from lsmetro_ros.pipeline.field import study
 
-    seeds = 20 if full_size() else 20
+    seeds = 20      # the study's size in both forms (slow: make test-full only)
     res = study(seeds=seeds, gross=0.02)
     assert res['checks']['lsmetro_crlb_ratio_le_1.10']
     assert res['checks']['lsmetro_lowest_mean_gcp_rms']

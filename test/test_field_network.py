@@ -22,7 +22,7 @@ def _perturbed_start(net, seed=7, dt=1e-3, dr=1e-4):
 def test_observation_jacobians_match_finite_differences():
     net = make_network(stations=3, gcps=10, seed=3)
     T, X, obs = net.T_world_tracker, net.X_world, net.obs
-    rae, Js, Jx = nw.predict_observations(T, X, obs)
+    _rae, Js, Jx = nw.predict_observations(T, X, obs)
     h = 1e-6
     for m in range(0, len(obs), 7):
         k, i = obs.station[m], obs.gcp[m]
@@ -56,7 +56,7 @@ def test_spherical_and_bar_jacobians_match_finite_differences():
     np.testing.assert_allclose(nw.cartesian_from_spherical(nw.spherical_from_cartesian(p)), p,
                                atol=1e-12)
     net = make_network(stations=3, gcps=8, seed=1)
-    L, u = nw.predict_bars(net.X_world, net.bars)
+    _L, u = nw.predict_bars(net.X_world, net.bars)
     for a in range(3):
         Xp, Xm = net.X_world.copy(), net.X_world.copy()
         Xp[net.bars.i, a] += h
@@ -245,7 +245,7 @@ def test_range_model_and_datum_generators_match_finite_differences():
     net = make_network(stations=3, gcps=8, seed=2)
     c = net.T_world_tracker[:, :3, 3]
     X = net.X_world
-    L, A = range_model(c, X, net.obs.station, net.obs.gcp)
+    _L, A = range_model(c, X, net.obs.station, net.obs.gcp)
     x0 = np.concatenate([c.ravel(), X.ravel()])
     h = 1e-6
     for j in range(0, x0.size, 5):

@@ -115,7 +115,7 @@ def test_sphere_centres_within_propagated_uncertainty(scenario):
         outs, counters = globalize_cell(cell, events, ext)
         n_scans = sum(1 for e in events if e.topic == '/scanner/points')
         assert counters['published'] >= 0.9 * n_scans, counters   # the gate keeps the scans
-        nees, errs = sphere_errors(cell, outs)
+        nees, _errs = sphere_errors(cell, outs)
         assert nees.size >= 5, f'{name}: only {nees.size} spheres seen'
         all_nees.append(nees)
     nees = np.concatenate(all_nees)

@@ -252,7 +252,7 @@ def test_stopped_pose_stream_publishes_nothing_stale(running):
 
 
 def test_reload_on_file_replacement_and_parameter_change(running):
-    h, proc, d, calib, field = running
+    h, proc, d, calib, _field = running
     _, _, raw = _send_good(h)
     z0 = _xyz(raw)[1][:, 2].copy()
     # replace the calibration file atomically with a new one: applied, whole

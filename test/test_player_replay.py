@@ -252,7 +252,7 @@ def test_live_replay_through_globalizer_equals_offline(bagset, tmp_path):
     from lsmetro_ros.cli import main
     from lsmetro_ros.io.bag import read_raw
 
-    bag, calib, field, clouds = bagset
+    bag, calib, field, _clouds = bagset
     out = tmp_path / 'offline'
     assert main(['globalize', str(bag), '--calib', str(calib), '--field', str(field),
                  '--out', str(out)]) == 0

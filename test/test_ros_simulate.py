@@ -135,7 +135,7 @@ def test_simulate_same_seed_same_values(bag_dir, tmp_path):
     from lsmetro_ros.sim.cell import Cell
 
     other = Cell(SCENARIO, seed=SEED + 1).events(instrument='tracker')[0]
-    mine = [r for r in first['/tracker/measurements']][0]
+    mine = next(iter(first['/tracker/measurements']))
     assert _canonical('/tracker/measurements', M.POINTCLOUD2, other.payload) != mine[1]
 
 

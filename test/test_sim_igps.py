@@ -91,9 +91,9 @@ def test_two_transmitters_needed(igps):
     # a point below all fans' elevation limit of transmitters 2-4 but seen by 1 only: refused
     rng = np.random.default_rng(0)
     P = np.array([[0.3, 0.3, 0.3], [5.0, 5.0, 1.0]])   # almost under transmitter 1
-    x, C, ok = igps.measure(P, rng)
+    _x, _C, ok = igps.measure(P, rng)
     assert ok[1]
-    az, el, r = igps._angles(P)
+    _az, el, r = igps._angles(P)
     seen = (np.abs(np.tan(igps.fan_tilt) * np.tan(el)) < 0.95) & (r >= igps.min_range)
     assert ok[0] == (seen[0].sum() >= 2)
 

@@ -51,7 +51,7 @@ def scan(tmp_path_factory):
 
 
 def test_cloud_layout_and_size(scan):
-    s, cloud, names, _, _, _ = scan
+    s, cloud, _names, _, _, _ = scan
     assert cloud.dtype == CLOUD_DTYPE
     n_rays = s.ray_grid().shape[0]
     assert 100_000 < n_rays < 130_000             # 45 x 27 mm at 0.1 mm
@@ -59,7 +59,7 @@ def test_cloud_layout_and_size(scan):
 
 
 def test_points_lie_on_true_surfaces_within_noise(scan):
-    s, cloud, names, true_s, ball, plate = scan
+    s, cloud, names, true_s, ball, _plate = scan
     p_w = transform_points(T_WS, _xyz(cloud))
     on_ball = names == 'ball'
     r = np.linalg.norm(p_w[on_ball] - ball.centre, axis=1) - ball.radius
@@ -75,7 +75,7 @@ def test_points_lie_on_true_surfaces_within_noise(scan):
 
 
 def test_occlusion_and_hole(scan):
-    s, cloud, names, true_s, ball, plate = scan
+    s, _cloud, names, true_s, ball, _plate = scan
     tw = transform_points(T_WS, true_s[names == 'plate'])
     apex = transform_points(T_WS, s.apex[None])[0]
     # no plate point in the ball's shadow (the segment apex -> point meets the ball)
@@ -134,7 +134,7 @@ def test_occluder_before_the_depth_range_blocks_the_view():
     assert len(s.scan(T_WS, surfaces, np.random.default_rng(3))) > 1000
     # a small opaque plate 100 mm above the scanner origin (between sensor and volume)
     shield = sc.PlanePatch([1.0, 2.0, 0.6], np.eye(3), (0.05, 0.05), name='shield')
-    cl, names, _ = s.scan(T_WS, surfaces + [shield], np.random.default_rng(3), with_truth=True)
+    _cl, names, _ = s.scan(T_WS, surfaces + [shield], np.random.default_rng(3), with_truth=True)
     assert np.all(names == '')     # only the sparse outliers remain
 
 

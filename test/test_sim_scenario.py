@@ -122,10 +122,10 @@ def test_bad_extends_and_yaml(tmp_path):
     data = _raw()
     data['extends'] = 'no-such-base'
     p.write_text(yaml.safe_dump(data))
-    with pytest.raises(FileFormatError, match='no-such-base.yaml: no such file'):
+    with pytest.raises(FileFormatError, match=r'no-such-base\.yaml: no such file'):
         load_scenario(p)
     p.write_text('format: [unclosed')
-    with pytest.raises(FileFormatError, match='bad.yaml: not valid YAML'):
+    with pytest.raises(FileFormatError, match=r'bad\.yaml: not valid YAML'):
         load_scenario(p)
     with pytest.raises(FileFormatError, match="no scenario 'rlshs-nothing'; built-ins: chen"):
         load_scenario('rlshs-nothing')

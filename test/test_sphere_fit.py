@@ -114,7 +114,7 @@ def test_ransac_sphere_finds_inliers():
     rng = np.random.default_rng(5)
     p, _ = _cap(rng, 300, sigma=5e-6)
     junk = rng.uniform(-0.01, 0.01, (100, 3)) + [0.01, 0.02, 0.3]
-    c, r, mask = ransac_sphere(np.vstack([p, junk]), radius=R, radius_tolerance=R / 10,
+    c, _r, mask = ransac_sphere(np.vstack([p, junk]), radius=R, radius_tolerance=R / 10,
                                threshold=5e-5, rng=0)
     assert mask[:300].mean() > 0.95 and mask[300:].mean() < 0.2
     assert np.linalg.norm(c - [0.01, 0.02, 0.3]) < 1e-4  # a minimal-sample estimate
@@ -144,7 +144,7 @@ def test_bad_radius_argument():
 def test_radius_far_from_nominal():
     rng = np.random.default_rng(8)
     pts, _, _ = ball_scan(rng, R=R, radius_true=1.4 * R, outlier_frac=0.0)
-    with pytest.raises(DegenerateError, match='far from nominal|no sample has a radius'):
+    with pytest.raises(DegenerateError, match=r'far from nominal|no sample has a radius'):
         fit_spheres(pts, nominal_radius=R)
 
 

@@ -50,7 +50,7 @@ def test_sse_rows_sigmas_and_consistency(run):
 
 
 def test_understated_pose_covariance_fails_the_chi2(run):
-    cell, ev, fits, truth = run
+    _cell, ev, _fits, _truth = run
 
     def shrink(e):
         if e.topic != '/tracker/ics_pose':

@@ -98,6 +98,7 @@ class RssSampler:
         self._thread.start()
 
     def stop(self) -> None:
+        """Stop sampling and wait for the sampler thread (5 s at most)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5)

@@ -1,4 +1,4 @@
-"""``lsmetro calibrate METHOD BAG_DIR --out CALIB.yaml``: the scanner extrinsics T_ics_scanner.
+r"""``lsmetro calibrate METHOD BAG_DIR --out CALIB.yaml``: the scanner extrinsics T_ics_scanner.
 
 METHOD is one of ``lsmetro`` (ours: one weighted adjustment of every observation, full
 6x6 covariance), ``rlshs-mnct`` (RLSHS §3: distance-constrained common points and the
@@ -21,7 +21,7 @@ nodes publish, no DDS) and prints the means over seeds that issue 5's targets ar
 Examples::
 
     lsmetro simulate rlshs-mnct --out out/mnct_bag --seed 1
-    lsmetro calibrate lsmetro out/mnct_bag --out out/calib.yaml --report out/calib.json \\
+    lsmetro calibrate lsmetro out/mnct_bag --out out/calib.yaml --report out/calib.json \
         --scenario rlshs-mnct
     lsmetro calibrate rlshs-mnct out/mnct_bag --out out/calib_rlshs.yaml --scenario rlshs-mnct
     lsmetro calibrate study --scenario rlshs-mnct --seeds 20 --json

@@ -288,7 +288,7 @@ def _node_process(name: str, params: dict[str, Any], log_path: Path) -> subproce
         if isinstance(v, bool):
             v = 'true' if v else 'false'
         cmd += ['-p', f'{k}:={v}']
-    f = open(log_path, 'w')  # noqa: SIM115 - closed with the process
+    f = open(log_path, 'w')  # closed with the process
     p = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, start_new_session=True,
                          env=os.environ.copy())
     p._log_file = f  # type: ignore[attr-defined]

@@ -1,4 +1,4 @@
-"""``lsmetro field build|study``: the large-scale measurement field by network adjustment.
+r"""``lsmetro field build|study``: the large-scale measurement field by network adjustment.
 
 ``build`` reads the tracker measurements (``/tracker/measurements``, GCP rows) of a recorded
 bag, rejects gross errors with the bar (MDCC) distances, orients the stations (Umeyama),
@@ -31,12 +31,12 @@ gross range errors to a fraction of the GCP measurements and checks that all are
 Examples::
 
     lsmetro simulate rlshs-field --out out/field_bag --seed 1
-    lsmetro field build out/field_bag --out out/field.yaml --report out/field.json \\
+    lsmetro field build out/field_bag --out out/field.yaml --report out/field.json \
         --scenario rlshs-field
     lsmetro field build out/field_bag --out out/field_free.yaml --datum free --method rlshs
     lsmetro field study --seeds 20 --json
     lsmetro simulate igps-field --out out/igps_field_bag --seed 1 --rate 10
-    lsmetro field align-igps out/igps_field_bag --out out/igps_field.yaml \\
+    lsmetro field align-igps out/igps_field_bag --out out/igps_field.yaml \
         --report out/igps_field.json
     lsmetro field study --seeds 20 --gross 0.02 --json
 """

@@ -1,4 +1,4 @@
-"""``lsmetro globalize BAG_DIR --calib CALIB.yaml --field FIELD.yaml --out OUT_DIR``.
+r"""``lsmetro globalize BAG_DIR --calib CALIB.yaml --field FIELD.yaml --out OUT_DIR``.
 
 Offline globalization of a recorded bag through the same core as the ``globalizer`` node
 (:class:`lsmetro_ros.core.globalize.Globalizer`): the bag's scanner clouds
@@ -12,7 +12,7 @@ metadata.yaml, ``globalize.json`` holds the counts by drop reason and the proven
 Example::
 
     lsmetro simulate rlshs-inspection --out out/insp_bag
-    lsmetro globalize out/insp_bag --calib out/insp_bag/calibration_true.yaml \\
+    lsmetro globalize out/insp_bag --calib out/insp_bag/calibration_true.yaml \
         --field out/insp_bag/field_true.yaml --out out/insp_global --uncertainty sigma
 """
 from __future__ import annotations

@@ -180,6 +180,7 @@ class Launcher:
         stream.close()
 
     def run(self) -> int:
+        """Start every node; on a signal or a required node's exit stop all; 1 if any failed."""
         import signal
         import subprocess
         import sys

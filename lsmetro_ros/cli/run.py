@@ -1,9 +1,9 @@
-"""``lsmetro run NODE [--ros-args ...]``: run one node, as ``ros2 run lsmetro_ros NODE`` does.
+r"""``lsmetro run NODE [--ros-args ...]``: run one node, as ``ros2 run lsmetro_ros NODE`` does.
 
 Example::
 
     lsmetro run sim_clock --ros-args -p rate:=20.0
-    lsmetro run laser_tracker --ros-args --params-file config/params/laser_tracker.yaml \\
+    lsmetro run laser_tracker --ros-args --params-file config/params/laser_tracker.yaml \
         -p scenario:=rlshs-field -p seed:=3
     lsmetro run recorder --ros-args -p output:=out/my_bag
 

@@ -92,9 +92,11 @@ class AdjustmentResult:
 
     @property
     def variance_factor(self) -> float:
+        """A-posteriori variance factor chi2 / dof (NaN without redundancy)."""
         return self.chi2 / self.dof if self.dof > 0 else float('nan')
 
     def block(self, name: str) -> np.ndarray:
+        """The covariance block of unknown ``name`` (a copy)."""
         i, n = self.index[name]
         return self.cov[i:i + n, i:i + n].copy()
 
@@ -110,12 +112,14 @@ class Adjustment:
 
     # ---- unknowns
     def add_pose(self, name: str, T0) -> None:
+        """Add a pose unknown ``name`` with initial value ``T0`` (4x4)."""
         if name in self.poses or name in self.points:
             raise InputError('name', 'a new unknown', name)
         self.poses[name] = np.array(T0, dtype=np.float64)
         self.order.append(name)
 
     def add_point(self, name: str, x0) -> None:
+        """Add a point unknown ``name`` with initial value ``x0`` (3,)."""
         if name in self.poses or name in self.points:
             raise InputError('name', 'a new unknown', name)
         self.points[name] = np.array(x0, dtype=np.float64).reshape(3)
@@ -123,6 +127,7 @@ class Adjustment:
 
     # ---- observations
     def point_obs(self, y, cov, chain, point, *, tag=None) -> None:
+        """Observe ``point`` through ``chain`` ((pose, +1/-1) pairs) as ``y`` with ``cov``."""
         for name, s in chain:
             if name not in self.poses or s not in (1, -1):
                 raise InputError('chain', 'known pose names with sign +1 or -1', (name, s))
@@ -155,12 +160,14 @@ class Adjustment:
                          tag))
 
     def pose_prior(self, name, T, cov, *, tag=None) -> None:
+        """A prior ``T`` with 6x6 ``cov`` on pose unknown ``name``."""
         if name not in self.poses:
             raise InputError('name', 'a known pose', name)
         self.obs.append(('pose', np.asarray(T, dtype=np.float64),
                          np.asarray(cov, dtype=np.float64).reshape(6, 6), name, None, tag))
 
     def point_prior(self, name, x, cov, *, tag=None) -> None:
+        """A prior ``x`` with 3x3 ``cov`` on point unknown ``name``."""
         if name not in self.points:
             raise InputError('name', 'a known point', name)
         self.obs.append(('prior', np.asarray(x, dtype=np.float64).reshape(3),
@@ -657,7 +664,7 @@ def _conventional_position(pos, scanner, data):
     ps = np.array([scanner[i][0] for i in ids])
     pt = np.array([pos.tracker_mnct[i][0] for i in ids])
     T_t_s = rigid_transform(ps, pt)
-    nid, q_t, _, q_n = _pairs(pos.tracker_ics, data.ics_nominal)
+    _nid, q_t, _, q_n = _pairs(pos.tracker_ics, data.ics_nominal)
     T_t_i = rigid_transform(q_n, q_t)
     return invert(T_t_i) @ T_t_s, T_t_i
 
@@ -700,7 +707,7 @@ def _conventional(data: MnctData) -> CalibrationResult:
         Cs = _scanner_marginal(pos, data.scanner_model, ids)
         T_t_s = T_t_i @ X
         c_ts = registration_covariance(T_t_s, ps, cov_b=Cs, cov_a=Ct)
-        nid, q_t, C_q, q_n = _pairs(pos.tracker_ics, data.ics_nominal)
+        _nid, _q_t, C_q, q_n = _pairs(pos.tracker_ics, data.ics_nominal)
         c_ti = registration_covariance(T_t_i, q_n, cov_b=np.eye(3) * data.ics_sigma ** 2,
                                        cov_a=C_q)
         T_i_t, c_it = invert_covariance(T_t_i, c_ti)
@@ -740,7 +747,7 @@ def _rlshs(data: MnctData, *, with_scale: bool = True) -> CalibrationResult:
         vq = [] if len(nid) < 4 else _default_virtuals(q_n)[:1]
         adj_q = distance_constrained_adjustment(q_t, C_q, q_n, cov_nominal=cq, virtuals=vq)
         bw_ti = bursa_wolf(q_n, adj_q.points, cov_s=cq, cov_r=C_q, with_scale=with_scale)
-        T_i_t, c_it = invert_covariance(bw_ti.T_r_s_rigid, bw_ti.cov_rigid)
+        T_i_t, _c_it = invert_covariance(bw_ti.T_r_s_rigid, bw_ti.cov_rigid)
         p_ics = transform_points(T_i_t, adj_t.points)
         # D_Pi of eq. 29: the tracker's point covariance (rotated into the ICS); the paper
         # does not carry the ICS pose uncertainty into the weights
@@ -769,7 +776,7 @@ def _lsmetro_adjustment(data: MnctData, X0, *, init=None):
         adj.add_pose(f'ics{k}', T_t_i if init is None else init[f'ics{k}'])
     for st in stations:
         pos = next(p for p in data.positions if p.station == st)
-        ids, pt, _, nom = _pairs(pos.tracker_mnct, data.mnct_nominal)
+        _ids, pt, _, nom = _pairs(pos.tracker_mnct, data.mnct_nominal)
         adj.add_pose(f'mnct:{st}', rigid_transform(nom, pt) if init is None
                      else init[f'mnct:{st}'])
     cm = np.eye(3) * data.mnct_sigma ** 2

@@ -114,6 +114,7 @@ class CloudHeader:
 
     @property
     def n_points(self) -> int:
+        """Number of points (width x height)."""
         return self.width * self.height
 
 

@@ -35,6 +35,7 @@ class CylinderFit:
 
     @property
     def diameter(self) -> float:
+        """Twice the fitted radius (m)."""
         return 2.0 * self.radius
 
 

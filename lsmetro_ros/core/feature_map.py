@@ -98,6 +98,7 @@ class Feature:
 
     @property
     def n_obs(self) -> int:
+        """How many observations were fused into this feature."""
         return len(self.observations)
 
 
@@ -121,6 +122,7 @@ class FeatureMap:
         return len(self._features)
 
     def features(self) -> list[Feature]:
+        """The features so far, in the order they were first seen."""
         return list(self._features)
 
     def add(self, kind: str, centre, cov, radius: float, *, cov_common=None) -> Feature:

@@ -192,10 +192,12 @@ class Measurements:
 
     @property
     def S(self) -> int:
+        """Number of stations."""
         return len(self.station_names)
 
     @property
     def N(self) -> int:
+        """Number of GCPs."""
         return len(self.gcp_ids)
 
 
@@ -528,7 +530,7 @@ class MethodResult:
 
 def method_best_fit(meas: Measurements, keep) -> MethodResult:
     """Each station fitted to station 1 by unweighted Procrustes on common points."""
-    T, ref, _ = orient_stations(meas, keep, weighted=False)
+    T, _ref, _ = orient_stations(meas, keep, weighted=False)
     S, N = meas.S, meas.N
     cov_s = np.zeros((S, 6, 6))
     X = np.zeros((N, 3))
@@ -862,6 +864,7 @@ class FieldBuild:
 
     @property
     def result(self) -> MethodResult:
+        """The result of the selected method."""
         return self.results[self.method]
 
 
@@ -890,7 +893,7 @@ def build_field(meas: Measurements, calibrations: list[BarCalibration], *,
     if method not in methods:
         methods = (method,) + methods
     say = progress or (lambda s: None)
-    bars, members, bar_names = bars_for(meas, calibrations)
+    bars, members, _bar_names = bars_for(meas, calibrations)
     _check_collinear(meas)
     say(f'{meas.S} stations, {meas.N} GCPs, {len(meas.obs)} measurements, '
         f'{len(bars)} calibrated distances on {len(members)} bars')
@@ -965,7 +968,7 @@ def _report(meas, keep, bars, results, rejected, method, datum, truth, bar_mode)
         T_true, X_true = truth_in_datum(*truth, datum)
         lm = results.get('lsmetro')
         obs = lm.bundle.obs if lm is not None else _obs_kept(meas, keep)
-        cs, cx = nw.bundle_covariance(obs, bars, T_true, X_true, datum=datum,
+        _cs, cx = nw.bundle_covariance(obs, bars, T_true, X_true, datum=datum,
                                       bar_mode=bar_mode, gcp_names=meas.gcp_ids)
         crlb = float(np.sqrt(np.mean(np.trace(cx, axis1=1, axis2=2))))
         rep['crlb_gcp_rms_mm'] = crlb * 1e3

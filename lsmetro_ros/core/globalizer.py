@@ -127,6 +127,7 @@ class OutputBuffers:
         self.keep = keep
 
     def get(self, size: int) -> bytearray:
+        """The buffer of ``size`` bytes, made on first use (the oldest of ``keep`` goes)."""
         buf = self._bufs.get(size)
         if buf is None:
             if len(self._bufs) >= self.keep:
@@ -177,6 +178,7 @@ class Globalizer:
         self.counters[key] = self.counters.get(key, 0) + n
 
     def drop(self, reason: str, detail: str = '') -> None:
+        """Count a dropped cloud under ``reason`` and tell ``on_drop``."""
         self._count(f'dropped_{reason}')
         if self.on_drop is not None:
             self.on_drop(reason, detail)
@@ -313,6 +315,7 @@ class Globalizer:
         self.pending = keep
 
     def transformer(self, h: CloudHeader) -> CloudTransformer:
+        """The cached transformer of ``h``'s point layout (built on first use)."""
         key = (tuple((f.name, f.offset, f.datatype, f.count) for f in h.fields), h.point_step)
         tr = self.transformers.get(key)
         if tr is None:

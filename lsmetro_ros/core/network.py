@@ -138,6 +138,7 @@ class TrackerObservations:
         return self.station.shape[0]
 
     def copy(self) -> TrackerObservations:
+        """A deep copy (the arrays copied)."""
         return TrackerObservations(self.station.copy(), self.gcp.copy(), self.rae.copy(),
                                    self.sigma.copy(), self.use.copy())
 
@@ -165,6 +166,7 @@ class Bars:
 
     @staticmethod
     def empty() -> Bars:
+        """No bars."""
         z = np.zeros(0)
         return Bars(z.astype(np.int64), z.astype(np.int64), z, z)
 

@@ -102,9 +102,11 @@ class PoseBuffer:
 
     @property
     def newest_ns(self) -> int | None:
+        """Stamp of the newest sample (None when empty)."""
         return self._samples[-1].stamp_ns if self._samples else None
 
     def clear(self) -> None:
+        """Forget every sample."""
         self._samples.clear()
 
     def add(self, sample: PoseSample) -> None:
@@ -226,6 +228,7 @@ class StationPoses:
 
     @property
     def max_gap_ns(self) -> int:
+        """The largest gap between two samples that is interpolated across (ns)."""
         return self._max_gap_ns
 
     @max_gap_ns.setter
@@ -246,6 +249,7 @@ class StationPoses:
         return None if b is None else b.newest_ns
 
     def clear(self) -> None:
+        """Forget every station's samples."""
         self.buffers.clear()
 
     def add(self, sample: PoseSample) -> None:

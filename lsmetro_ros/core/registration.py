@@ -101,7 +101,7 @@ def horn(points_b, points_a, *, with_scale: bool = False, weights=None):
         [Syz - Szy, Sxx - Syy - Szz, Sxy + Syx, Szx + Sxz],
         [Szx - Sxz, Sxy + Syx, -Sxx + Syy - Szz, Syz + Szy],
         [Sxy - Syx, Szx + Sxz, Syz + Szy, -Sxx - Syy + Szz]])
-    ev, evec = np.linalg.eigh(N)
+    _ev, evec = np.linalg.eigh(N)
     q0, qx, qy, qz = evec[:, -1]  # scalar first (Horn)
     R = Rotation.from_quat([qx, qy, qz, q0]).as_matrix()
     if with_scale:

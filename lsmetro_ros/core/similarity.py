@@ -128,6 +128,7 @@ class SimilarityResult:
 
     @property
     def T_w_l(self) -> np.ndarray:
+        """The rigid part as a 4x4 ``T_w_l`` (R and T, without the scale)."""
         return make_transform(self.R, self.t)
 
 

@@ -373,7 +373,7 @@ def fit_spheres(points, *, nominal_radius: float, known_radius: bool = False,
                          'reason': 'too small to be a sphere'})
             continue
         try:
-            c0, r0, mask = ransac_sphere(cl, radius=R, radius_tolerance=rtol, threshold=rthr,
+            c0, _r0, _mask = ransac_sphere(cl, radius=R, radius_tolerance=rtol, threshold=rthr,
                                          iterations=ransac_iterations, rng=rng)
         except DegenerateError as e:
             diag.append({'cluster': lab, 'points': int(cl.shape[0]), 'reason': str(e)})

@@ -241,14 +241,17 @@ class SpacingResult:
 
     @property
     def passed(self) -> bool:
+        """Every distance error within the MPE limit."""
         return all(abs(r.error_m) <= self.mpe_limit_m for r in self.rows)
 
     @property
     def mpe_m(self) -> float:
+        """The largest absolute distance error (m)."""
         return max(abs(r.error_m) for r in self.rows)
 
     @property
     def me_m(self) -> float:
+        """The mean absolute distance error (m)."""
         return float(np.mean([abs(r.error_m) for r in self.rows]))
 
 

@@ -142,7 +142,7 @@ class BagWriter:
             raise FileFormatError(self.path, 'exists already, not overwriting')
         try:
             self.path.mkdir(mode=0o755, parents=True)
-            self._file = open(self.mcap_path, 'xb')  # noqa: SIM115 (closed in close())
+            self._file = open(self.mcap_path, 'xb')  # closed in close()
         except FileExistsError:
             raise FileFormatError(self.path, 'exists already, not overwriting') from None
         except OSError as e:
@@ -600,7 +600,7 @@ def _summary_follows(f, size: int) -> bool:
 
 def _scan_file(path: Path, *, verify: bool, skip_bad: bool = False) -> _McapContents:
     try:
-        f = open(path, 'rb')  # noqa: SIM115
+        f = open(path, 'rb')
     except OSError as e:
         raise FileFormatError(path, f'cannot read: {e.strerror}') from None
     with f:
@@ -693,19 +693,23 @@ class Bag:
 
     @property
     def damaged(self) -> bool:
+        """True when the bag needed recovery to be read."""
         return self.recovery is not None
 
     @property
     def message_count(self) -> int:
+        """Messages in all files."""
         return sum(c.message_count for c in self.contents)
 
     @property
     def start_ns(self) -> int | None:
+        """Earliest message time (ns), None for an empty bag."""
         vals = [c.start_ns for c in self.contents if c.start_ns is not None]
         return min(vals) if vals else None
 
     @property
     def end_ns(self) -> int | None:
+        """Latest message time (ns), None for an empty bag."""
         vals = [c.end_ns for c in self.contents if c.end_ns is not None]
         return max(vals) if vals else None
 

@@ -22,6 +22,8 @@ _SEGMENT = re.compile(r'^fastdds_[0-9a-f]{16}$')
 
 @dataclass
 class Segment:
+    """A Fast DDS shared-memory segment in /dev/shm: its file, size and whether its owner lives."""
+
     path: Path
     size: int
     alive: bool

@@ -169,7 +169,7 @@ def read_calibration(path, *, parent: str = 'ics', child: str = 'scanner') -> Ca
     pf = rd.string(data, 'parent_frame', default=parent)
     cf = rd.string(data, 'child_frame', default=child)
     held = [k for k in data if isinstance(k, str) and _TRANSFORM_KEY.match(k)]
-    if (pf, cf) != (parent, child) or held and want not in held:
+    if (pf, cf) != (parent, child) or (held and want not in held):
         got = f'{pf} -> {cf}' if (pf, cf) != (parent, child) else ', '.join(held)
         raise FileFormatError(path, f'a calibration {parent} -> {child} is needed here (key '
                               f'{want}), the file holds {got}', 'parent_frame'

@@ -91,7 +91,7 @@ def provenance(method: str, inputs: dict[str, Any] | None = None) -> dict[str, A
     rec: dict[str, Any] = {
         'method': method,
         'software': f'lsmetro_ros {__version__}',
-        'time_utc': _dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds'),
+        'time_utc': _dt.datetime.now(_dt.UTC).isoformat(timespec='seconds'),
         'inputs': {},
     }
     for role, p in (inputs or {}).items():

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lsmetro_ros.core.cdr import (  # noqa: F401 - the PointField names, re-exported
+from lsmetro_ros.core.cdr import (  # the PointField names, re-exported
     FLOAT32,
     FLOAT64,
     INT8,

@@ -134,7 +134,7 @@ def parse_yaml(text: str, path: object = '<string>') -> Any:
     """Parse YAML ``text`` with :class:`BoundedSafeLoader`; any problem raises
     :class:`FileFormatError` naming ``path`` and the line."""
     try:
-        return yaml.load(text, Loader=_LOADER)  # noqa: S506 - a SafeLoader
+        return yaml.load(text, Loader=_LOADER)  # a SafeLoader
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
@@ -174,7 +174,7 @@ class Reader:
     # --- failures
     def fail(self, key, expected, got=_MISSING):
         """Raise FileFormatError at ``key``: ``expected <expected>[, got <got>]``."""
-        if got is _MISSING or got is None and 'missing' in str(expected):
+        if got is _MISSING or (got is None and 'missing' in str(expected)):
             msg = f'expected {expected}'
         else:
             msg = f'expected {expected}, got {short_repr(got)}'
@@ -496,7 +496,7 @@ def _check(rd: Reader, v, spec, key):
     if isinstance(spec, Seq):
         if not isinstance(v, list):
             rd.fail(key, 'a list', v)
-        if len(v) < spec.min_len or spec.max_len is not None and len(v) > spec.max_len:
+        if len(v) < spec.min_len or (spec.max_len is not None and len(v) > spec.max_len):
             n = (f'{spec.min_len}' if spec.max_len == spec.min_len else
                  f'at least {spec.min_len}' if spec.max_len is None else
                  f'{spec.min_len} to {spec.max_len}')

@@ -25,7 +25,7 @@ from __future__ import annotations
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import rclpy
 from rcl_interfaces.msg import (
@@ -356,7 +356,7 @@ class SimInstrumentNode(Node):
 
     instrument = ''
     cell_instruments: tuple[str, ...] = ()
-    extra_params: dict[str, Param] = {}
+    extra_params: ClassVar[dict[str, Param]] = {}
 
     @classmethod
     def param_specs(cls) -> dict[str, Param]:

@@ -119,7 +119,7 @@ def _load() -> None:
             '(LSMETRO_FAST_PUBLISH=force uses it anyway)')
         return
     try:
-        import rclpy.impl.implementation_singleton  # noqa: F401 - loads librcl first
+        import rclpy.impl.implementation_singleton  # loads librcl first
 
         rcl = ctypes.CDLL(_loaded_library('librcl'))
         rcutils = ctypes.CDLL(_loaded_library('librcutils'))
@@ -177,7 +177,7 @@ _RCL_RET_SUBSCRIPTION_TAKE_FAILED = 401
 class _Owned:
     """Frees an rcl-allocated serialised message when the last view of it goes."""
 
-    __slots__ = ('msg', 'fini')
+    __slots__ = ('fini', 'msg')
 
     def __init__(self, msg, fini):
         self.msg, self.fini = msg, fini

@@ -20,6 +20,8 @@ published when ``/clock`` passes its stamp (``header.stamp`` = the event time). 
 """
 from __future__ import annotations
 
+from typing import ClassVar
+
 from lsmetro_ros.nodes import _common as C
 
 
@@ -28,13 +30,15 @@ class AgvRobotNode(C.SimInstrumentNode):
 
     instrument = 'agv_robot'
     cell_instruments = ('agv_robot', 'truth')
-    extra_params = {'publish_truth': C.Param(True, 'publish the /sim/truth/... events (the '
-                                             'ground truth of the plan)', read_only=True)}
+    extra_params: ClassVar[dict[str, C.Param]] = {
+        'publish_truth': C.Param(True, 'publish the /sim/truth/... events (the ground truth of '
+                                 'the plan)', read_only=True)}
 
     def __init__(self, *, cell=None, **kwargs):
         super().__init__('agv_robot', cell=cell, **kwargs)
 
     def selected_instruments(self) -> tuple[str, ...]:
+        """The AGV + robot, and the truth stream when ``publish_truth`` is set."""
         return self.cell_instruments if self.params['publish_truth'] else ('agv_robot',)
 
 

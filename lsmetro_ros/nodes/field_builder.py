@@ -1,4 +1,4 @@
-"""``field_builder``: the large-scale measurement field, from a bag or from live measurements.
+r"""``field_builder``: the large-scale measurement field, from a bag or from live measurements.
 
 With ``bag`` set, the node runs the same build as ``lsmetro field build`` (core/fieldbuild.py,
 pipeline/field.py) on that bag once, writes ``field_file`` (and ``report_file``) and publishes the
@@ -23,7 +23,7 @@ when building from a bag.
 
 Example::
 
-    field_builder --ros-args -p bag:=out/field_bag -p field_file:=out/field.yaml \\
+    field_builder --ros-args -p bag:=out/field_bag -p field_file:=out/field.yaml \
         -p scenario:=rlshs-field
 """
 from __future__ import annotations

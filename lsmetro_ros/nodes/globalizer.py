@@ -33,7 +33,7 @@ from lsmetro_ros.core import globalize as G
 from lsmetro_ros.errors import LsmetroError
 from lsmetro_ros.nodes import _common as C
 from lsmetro_ros.nodes._serialized import (
-    publish_serialized,  # noqa: F401 - re-exported
+    publish_serialized,  # re-exported
     take_in_place,
 )
 

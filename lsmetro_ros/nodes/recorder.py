@@ -285,6 +285,7 @@ class RecorderNode(Node):
         return gaps
 
     def destroy_node(self):
+        """Close the bag, then destroy the node."""
         self.close()
         return super().destroy_node()
 

@@ -19,6 +19,8 @@ Each event of ``Cell(scenario, seed).events(instrument='scanner')`` is published
 """
 from __future__ import annotations
 
+from typing import ClassVar
+
 from lsmetro_ros.nodes import _common as C
 
 
@@ -32,7 +34,7 @@ class ScannerNode(C.SimInstrumentNode):
 
     instrument = 'scanner'
     cell_instruments = ('scanner',)
-    extra_params = {
+    extra_params: ClassVar[dict[str, C.Param]] = {
         'decimate': C.Param(1, 'publish every decimate-th point of each cloud', '[1, 1000000]'),
         'max_points': C.Param(0, "the simulated scanner's cap on points per cloud (the sim "
                             "thins its grid); 0 = the instrument file's", '[0, 1000000000]',
@@ -42,6 +44,7 @@ class ScannerNode(C.SimInstrumentNode):
     }
 
     def cell_options(self):
+        """The scanner's Cell options from the ``max_points`` and ``grid_spacing`` parameters."""
         return {'max_points': self.params['max_points'] or None,
                 'grid_spacing_m': self.params['grid_spacing'] or None}
 
@@ -49,6 +52,7 @@ class ScannerNode(C.SimInstrumentNode):
         super().__init__('scanner', cell=cell, **kwargs)
 
     def transform(self, topic: str, payload):
+        """Decimate ``/scanner/points`` clouds by ``decimate``; other payloads unchanged."""
         if topic != '/scanner/points' or self.params['decimate'] == 1:
             return payload
         from lsmetro_ros.io.messages import cloud_of_payload

@@ -185,9 +185,11 @@ class SelfPositioned:
             self.station[sid] = (fr, sp.error_transforms(sp.track(fr, rrt, rng, self.par), fr))
 
     def model(self, points_world) -> np.ndarray:
+        """World points as the self-positioned scanner measures them (its drift applied)."""
         return self.sp.distort(points_world, self.frames, self.E)
 
     def local(self, sid: int, points_scanner) -> np.ndarray:
+        """Scan ``sid``'s points with its station's self-positioning error (scanner frame)."""
         T = self.truth[sid]
         fr, E = self.station[sid]
         w = self.sp.distort(transform_points(T, np.asarray(points_scanner).reshape(-1, 3)),
@@ -469,6 +471,7 @@ def ring_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float =
 
 
 def rows_from_runs(runs, cfg: dict, ring_runs=None) -> list[cm.Row]:
+    """The Chen report's rows (lengths, ring gauge, eq. 16 budget) from the seeds' runs."""
     rows = []
     for n, (_, _, std_mm) in LENGTHS.items():
         ref = std_mm * 1e-3

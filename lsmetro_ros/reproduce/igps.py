@@ -356,6 +356,7 @@ def igps_calibrations(cell, events) -> tuple[dict, list[str]]:
 
 def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 1.0,
              exp23: bool = True, say=None) -> dict[str, Any]:
+    """One seed of the iGPS paper's experiments (alignment, calibrations, Experiments II-III)."""
     from lsmetro_ros.sim.cell import Cell
 
     say = say or (lambda m: None)
@@ -440,6 +441,7 @@ def heldout_calibration_errors(seed: int, cals: dict, *, grid_spacing_m=None,
 
 
 def rows_from_runs(runs) -> list[cm.Row]:
+    """The iGPS report's rows (Tables 1, 2, 4, 6, 7) from the seeds' runs."""
     rows = []
     n = len(runs)
     for stat in ('mean', 'max'):
@@ -537,6 +539,7 @@ def rows_from_runs(runs) -> list[cm.Row]:
 def reproduce(out_dir, *, seeds: int = 3, quick: bool = False, config: str = 'igps',
               first_seed: int = 1, noise_scale: float = 1.0, say=None,
               force: bool = False):
+    """Run the iGPS paper's experiments over ``seeds`` seeds; the report into ``out_dir``."""
     from lsmetro_ros.report import figures as fg
     from lsmetro_ros.report.writer import write_report
 

@@ -57,6 +57,7 @@ def _calibrations(seed: int, cfg: dict, say, **kw) -> tuple[dict, list[str]]:
 
 
 def sse_config(cfg: dict) -> dict:
+    """The SSE settings of the config's ``sse`` section, in SI units."""
     s = cfg.get('sse', {})
     return {'mpe_limit_m': float(s.get('mpe_limit_mm', 0.2)) * 1e-3,
             'nominal_radius': float(s.get('sphere_diameter_mm', 25.4)) * 5e-4,

@@ -256,6 +256,7 @@ class Cell:
         return self.motion.T_world_scanner(t_ns)
 
     def T_world_ics(self, t_ns: int) -> np.ndarray:
+        """True pose of the ICS in world at ``t_ns``."""
         return self.motion.T_world_scanner(t_ns) @ invert(self.T_ics_scanner)
 
     # ------------------------------------------------------------------ events

@@ -31,6 +31,7 @@ NS = 1_000_000_000
 
 
 def s_to_ns(t_s: float) -> int:
+    """Seconds to integer nanoseconds (rounded)."""
     return int(round(t_s * NS))
 
 

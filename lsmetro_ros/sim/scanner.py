@@ -96,6 +96,7 @@ class Scanner:
 
     @property
     def apex(self) -> np.ndarray:
+        """The virtual projection centre in the scanner frame, ``(0, 0, standoff_m)``."""
         return np.array([0.0, 0.0, self.standoff])
 
     def ray_grid(self) -> np.ndarray:

@@ -188,6 +188,7 @@ class Artifact:
     occludes: bool
 
     def nest_ids(self) -> list[int]:
+        """Ids of the SMR nests of this artifact."""
         return [e.id for e in self.elements if e.type == 'nest']
 
 
@@ -211,6 +212,7 @@ class Scenario:
     raw: dict[str, Any]
 
     def artifact(self, name: str) -> Artifact:
+        """The artifact called ``name`` (KeyError if there is none)."""
         for a in self.artifacts:
             if a.name == name:
                 return a
@@ -231,7 +233,7 @@ def _merge(base, child):
         for k, v in child.items():
             if v is None:
                 out.pop(k, None)
-            elif v == {} or isinstance(v, dict) and 'matrix' in v:
+            elif v == {} or (isinstance(v, dict) and 'matrix' in v):
                 out[k] = copy.deepcopy(v)   # {} is no inheritance; a matrix is a whole pose
             else:
                 out[k] = _merge(base[k], v) if k in base else copy.deepcopy(v)

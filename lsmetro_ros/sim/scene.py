@@ -49,9 +49,11 @@ class Sphere:
         self.centre = np.asarray(self.centre, dtype=np.float64).reshape(3)
 
     def bounds(self):
+        """Axis-aligned bounding box ``(min, max)``."""
         return self.centre - self.radius, self.centre + self.radius
 
     def intersect(self, origins, dirs) -> np.ndarray:
+        """Distance along each ray to the first hit (inf where it misses)."""
         oc = np.asarray(origins, dtype=np.float64) - self.centre
         b = np.einsum('ij,ij->i', oc, dirs) if oc.ndim == 2 else dirs @ oc
         c = np.einsum('...j,...j->...', oc, oc) - self.radius ** 2
@@ -64,6 +66,7 @@ class Sphere:
         return np.where(disc >= 0, t, np.inf)
 
     def normal_at(self, points) -> np.ndarray:
+        """Unit outward normals at surface ``points``."""
         d = np.asarray(points) - self.centre
         return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
@@ -105,9 +108,11 @@ class PlanePatch:
 
     @property
     def normal(self) -> np.ndarray:
+        """The face's unit normal (the third axis of its frame)."""
         return self.R[:, 2]
 
     def bounds(self):
+        """Axis-aligned bounding box ``(min, max)``."""
         half = np.abs(self.R[:, 0]) * self.size[0] / 2 + np.abs(self.R[:, 1]) * self.size[1] / 2
         return self.centre - half, self.centre + half
 
@@ -134,6 +139,7 @@ class PlanePatch:
         return t, (hit - self.centre) @ self.R[:, :2]
 
     def intersect(self, origins, dirs) -> np.ndarray:
+        """Distance along each ray to the first hit (inf where it misses)."""
         origins = np.asarray(origins, dtype=np.float64)
         t, local = self._plane_local(origins, dirs)
         inside = (np.abs(local[:, 0]) <= self.size[0] / 2) & \
@@ -157,6 +163,7 @@ class PlanePatch:
         return t
 
     def normal_at(self, points) -> np.ndarray:
+        """Unit normals at surface ``points`` (the hole walls where they are hit)."""
         pts = np.asarray(points, dtype=np.float64)
         nrm = np.broadcast_to(self.R[:, 2], pts.shape).copy()
         if not self._walls:
@@ -190,10 +197,12 @@ class Cylinder:
         self.axis = a / np.linalg.norm(a)
 
     def bounds(self):
+        """Axis-aligned bounding box ``(min, max)``."""
         ends = np.stack([self.base, self.base + self.length * self.axis])
         return ends.min(0) - self.radius, ends.max(0) + self.radius
 
     def intersect(self, origins, dirs) -> np.ndarray:
+        """Distance along each ray to the first hit (inf where it misses)."""
         origins = np.asarray(origins, dtype=np.float64)
         a = self.axis
         oc = origins - self.base
@@ -215,6 +224,7 @@ class Cylinder:
         return best
 
     def normal_at(self, points) -> np.ndarray:
+        """Unit radial normals at surface ``points``."""
         rel = np.asarray(points) - self.base
         radial = rel - (rel @ self.axis)[:, None] * self.axis
         return radial / np.linalg.norm(radial, axis=1, keepdims=True)

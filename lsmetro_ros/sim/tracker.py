@@ -56,6 +56,7 @@ class TrackerNoise:
     max_elevation: float        # rad
 
     def sigmas(self, r) -> tuple[np.ndarray, np.ndarray]:
+        """Range and angle sigmas (m, rad) at ranges ``r`` (m)."""
         r = np.asarray(r, dtype=np.float64)
         s_r = self.range_const + self.range_per_m * r
         if self.angle_const is None:

@@ -16,6 +16,7 @@ MNCT_METHODS = ('conventional', 'rlshs-mnct', 'lsmetro')
 
 def rlshs_calibrations(seed: int, cfg: dict, say, *, tracker_noise_scale: float = 1.0,
                        quick: bool = False) -> tuple[dict, list[str]]:
+    """The MNCT calibrations of one seed by each method, and a note per method that failed."""
     from lsmetro_ros.core import calibration as ca
     from lsmetro_ros.sim.cell import Cell
 

@@ -42,6 +42,7 @@ class Row:
     detail: dict[str, Any] = field(default_factory=dict)
 
     def as_json(self) -> dict[str, Any]:
+        """The row as plain JSON (None for a missing number)."""
         d = {'paper': self.paper, 'metric': self.metric, 'unit': self.unit,
              'paper_value': _num(self.paper_value), 'paper_method': _num(self.paper_method),
              'lsmetro': _num(self.lsmetro), 'crlb': _num(self.crlb)}
@@ -130,6 +131,7 @@ def reduced_scenario(scenario, *, stations: int | None = None, viewpoints: int |
 # ------------------------------------------------------------------ field from a cell
 
 def tracker_rows(events):
+    """The ``/tracker/measurements`` events as one dict of (M,) arrays."""
     from lsmetro_ros.core import fieldbuild as fb
     return fb.rows_from_payloads([_payload(e) for e in events
                                   if _topic(e) == tp.TRACKER_MEASUREMENTS])

@@ -295,6 +295,7 @@ def match_truth(features: list[dict], truth, *, gate_m: float = 0.005) -> list[d
 
 
 def feature_table(features: list[dict]) -> str:
+    """A Markdown table of the key features (mm, um) against truth."""
     out = ['| id | kind | x (mm) | y (mm) | z (mm) | sigma x/y/z (um) | n obs | true id | '
            'error (um) | error / sigma |', '|---|---|---|---|---|---|---|---|---|---|']
     for f in sorted(features, key=lambda f: (f['kind'], f.get('truth_id') or 0)):

@@ -44,10 +44,12 @@ class SseOutcome:
 
     @property
     def errors_m(self) -> np.ndarray:
+        """Distance errors of the rows (m)."""
         return np.array([r.error_m for r in self.spacing.rows])
 
     @property
     def sigmas_m(self) -> np.ndarray:
+        """Predicted sigmas of the distances (m)."""
         return np.sqrt(np.diag(self.cov_d))
 
 

@@ -212,9 +212,9 @@ def _bag_info_runs(monkeypatch, func) -> None:
 
     def build():
         parser = orig()
-        sub = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)][0]
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
         bag = sub.choices['bag']
-        bsub = [a for a in bag._actions if isinstance(a, argparse._SubParsersAction)][0]
+        bsub = next(a for a in bag._actions if isinstance(a, argparse._SubParsersAction))
         bsub.choices['info'].set_defaults(func=func)
         return parser
     monkeypatch.setattr(cli, 'build_parser', build)

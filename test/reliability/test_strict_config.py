@@ -291,7 +291,7 @@ def test_billion_laughs_is_refused_in_well_under_a_second(tmp_path):
     tracemalloc.stop()
     t0 = time.perf_counter()
     with pytest.raises(yaml.YAMLError, match='aliases expand'):    # the pure-Python loader
-        yaml.load(p.read_text(), Loader=BoundedSafeLoader)  # noqa: S506 - a SafeLoader
+        yaml.load(p.read_text(), Loader=BoundedSafeLoader)  # a SafeLoader
     dt_py = time.perf_counter() - t0
     print(f'\nbillion laughs (9 levels x 9 = 3.9e8 leaves): refused in {dt * 1e3:.1f} ms '
           f'(pure-Python loader {dt_py * 1e3:.1f} ms), peak {peak / 2**20:.2f} MiB')
@@ -310,7 +310,7 @@ def test_aliases_within_the_bound_still_work_and_recursion_is_refused(tmp_path):
     assert len(sc.artifact('board_2').elements) == 5
     with pytest.raises(FileFormatError, match='recursive structure'):
         parse_yaml('a: &a [1, *a]\n', 'rec.yaml')
-    with pytest.raises(FileFormatError, match='nested too deeply|maximum nesting depth'):
+    with pytest.raises(FileFormatError, match=r'nested too deeply|maximum nesting depth'):
         parse_yaml('[' * 5000 + ']' * 5000, 'deep.yaml')
     assert parse_yaml('base: &b {x: 1}\nchild: {<<: *b, y: 2}\n')['child'] == {'x': 1, 'y': 2}
 
