@@ -46,7 +46,7 @@ setup(
     ],
     package_data={package_name: ['data/**/*']},
     include_package_data=True,
-    python_requires='>=3.10',
+    python_requires='>=3.11',  # the ROS 2 Kilted wheels; ruff targets py311 (datetime.UTC)
     install_requires=[
         'numpy>=1.26',
         'scipy>=1.11',
