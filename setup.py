@@ -46,7 +46,7 @@ setup(
     ],
     package_data={package_name: ['data/**/*']},
     include_package_data=True,
-    python_requires='>=3.10',
+    python_requires='>=3.11',  # the ROS 2 Kilted wheels; ruff targets py311 (datetime.UTC)
     install_requires=[
         'numpy>=1.26',
         'scipy>=1.11',
@@ -61,8 +61,9 @@ setup(
     ],
     extras_require={
         'ros': ROS_WHEELS,
-        'dev': ['pytest>=8', 'pytest-xdist>=3.5', 'ruff>=0.5', 'colcon-common-extensions>=0.3',
-                'import-linter>=2.1'],
+        'dev': ['pytest>=8', 'pytest-xdist>=3.5', 'pytest-timeout>=2.3', 'ruff>=0.5',
+                'mypy>=1.10', 'scipy-stubs', 'types-PyYAML', 'pre-commit>=3',
+                'import-linter>=2.1', 'hypothesis>=6', 'colcon-common-extensions>=0.3'],
     },
     zip_safe=True,
     maintainer='lsmetro_ros developers',

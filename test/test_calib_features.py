@@ -1,16 +1,12 @@
 """Hole centres of key local features (RLSHS §5.5)."""
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _synth import random_pose
 
 from lsmetro_ros.core.features import fit_circle_2d, fit_hole, fit_holes
 from lsmetro_ros.core.se3 import transform_points
 from lsmetro_ros.errors import DegenerateError, InputError
-
-sys.path.insert(0, str(Path(__file__).parent))  # the synthetic helpers beside this file
-from test_calib_synth import random_pose  # noqa: E402
 
 
 def _patch(rng, *, hole_r=0.003, c=(0.001, -0.002), spacing=1e-4, sigma=1e-5, hole=True,
@@ -43,7 +39,7 @@ def test_hole_centre_recovered_with_covariance():
 def test_circle_fit_known_arc():
     th = np.linspace(0, 2 * np.pi, 40, endpoint=False)
     uv = np.c_[1 + 2 * np.cos(th), -1 + 2 * np.sin(th)]
-    c, r, cov, rms = fit_circle_2d(uv)
+    c, r, _cov, rms = fit_circle_2d(uv)
     assert np.allclose(c, [1, -1]) and r == pytest.approx(2) and rms < 1e-12
 
 

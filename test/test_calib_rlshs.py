@@ -1,11 +1,10 @@
 """RLSHS §3.3-3.4: virtual points, distance-constrained adjustment, three-point frame and
 the weighted Bursa-Wolf correction (Jacobians by finite differences, covariances by Monte
 Carlo, cross-check against the weighted registration)."""
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _synth import random_pose
 
 from lsmetro_ros.core.registration import weighted_rigid
 from lsmetro_ros.core.rlshs_calib import (
@@ -19,9 +18,6 @@ from lsmetro_ros.core.rlshs_calib import (
 from lsmetro_ros.core.se3 import boxminus, transform_points
 from lsmetro_ros.errors import DegenerateError
 
-sys.path.insert(0, str(Path(__file__).parent))  # the synthetic helpers beside this file
-from test_calib_synth import random_pose  # noqa: E402
-
 # an MNCT-like layout (Table 1 of the paper, mm -> m)
 MNCT = 1e-3 * np.array([[-6.107, -17.248, -9.555], [-9.334, -6.339, -3.661],
                         [-5.467, 5.741, -9.780], [9.322, 5.707, -10.260],
@@ -32,7 +28,7 @@ VIRT = [VirtualPoint(0, 2, 5, 0.01), VirtualPoint(1, 3, 4, -0.008)]
 def test_virtual_point_jacobian_finite_differences():
     rng = np.random.default_rng(0)
     P = rng.normal(size=(3, 3))
-    V, J = virtual_point(*P, height=0.3)
+    _V, J = virtual_point(*P, height=0.3)
     h = 1e-7
     for a in range(3):
         for k in range(3):
@@ -47,7 +43,7 @@ def test_constraint_jacobian_finite_differences():
     rng = np.random.default_rng(1)
     X = MNCT + rng.normal(0, 1e-4, MNCT.shape)
     pairs = [(i, j) for i in range(8) for j in range(i + 1, 8)]
-    d, A = distance_constraints(X, pairs, VIRT)
+    _d, A = distance_constraints(X, pairs, VIRT)
     h = 1e-8
     for c in range(X.size):
         e = np.zeros(X.size)

@@ -1,17 +1,13 @@
 """Chen's 7-parameter similarity (eq. 1-7): model derivatives by finite differences,
 convergence from any start, agreement with Umeyama, covariance against scatter."""
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _synth import random_pose
 
 from lsmetro_ros.core.registration import umeyama
 from lsmetro_ros.core.similarity import chen_angles, chen_model, chen_rotation, chen_similarity
 from lsmetro_ros.errors import DegenerateError
-
-sys.path.insert(0, str(Path(__file__).parent))  # the synthetic helpers beside this file
-from test_calib_synth import random_pose  # noqa: E402
 
 
 def test_angles_round_trip():
@@ -25,7 +21,7 @@ def test_model_jacobian_and_hessian_finite_differences():
     rng = np.random.default_rng(1)
     X = np.r_[rng.normal(size=3), rng.uniform(-3, 3, 3), 1.2]
     p = rng.normal(size=(4, 3))
-    f, B, W = chen_model(X, p)
+    _f, B, W = chen_model(X, p)
     h = 1e-6
     for i in range(7):
         d = np.zeros(7)
@@ -47,7 +43,7 @@ def _problem(rng, n=6, sigma=1e-5):
 def test_converges_from_any_start_to_the_umeyama_solution():
     rng = np.random.default_rng(2)
     for trial in range(25):
-        T, k, pl, pw = _problem(rng)
+        _T, _k, pl, pw = _problem(rng)
         pw = pw + rng.normal(0, 1e-5, pw.shape)
         X0 = np.r_[rng.normal(0, 5, 3), rng.uniform(-np.pi, np.pi, 3), 1.0]
         res = chen_similarity(pl, pw, X0=X0)
@@ -58,7 +54,7 @@ def test_converges_from_any_start_to_the_umeyama_solution():
 
 def test_covariance_matches_scatter():
     rng = np.random.default_rng(3)
-    T, k, pl, pw_true = _problem(rng, n=8)
+    _T, _k, pl, pw_true = _problem(rng, n=8)
     sigma = 2e-5
     Xs, covs = [], []
     for _ in range(300):

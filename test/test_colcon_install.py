@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = [pytest.mark.integration, pytest.mark.timeout(900)]
+
 ROOT = Path(__file__).resolve().parents[1]
 NODES = ('laser_tracker', 'igps', 'scanner', 'agv_robot', 'sim_clock', 'recorder',
          'globalizer', 'player', 'relay', 'field_builder', 'feature_node')
@@ -60,6 +62,7 @@ def test_colcon_layout(workspace):
         assert exe.is_file() and os.access(exe, os.X_OK), name
 
 
+@pytest.mark.ros   # the installed simulator runs its nodes through DDS
 def test_installed_nodes_run_like_ros2_run(workspace, tmp_path):
     pytest.importorskip('rclpy')
     lib = workspace / 'install' / 'lsmetro_ros' / 'lib' / 'lsmetro_ros'

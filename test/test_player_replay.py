@@ -19,6 +19,8 @@ from lsmetro_ros.io.extrinsics import (
     write_field,
 )
 
+pytestmark = pytest.mark.ros
+
 NS = 1_000_000_000
 T0 = 5 * NS
 T_WORLD_TRACKER = pose_from_xi([12.0, -1.0, 0.5, 0.0, 0.0, 0.7])
@@ -250,7 +252,7 @@ def test_live_replay_through_globalizer_equals_offline(bagset, tmp_path):
     from lsmetro_ros.cli import main
     from lsmetro_ros.io.bag import read_raw
 
-    bag, calib, field, clouds = bagset
+    bag, calib, field, _clouds = bagset
     out = tmp_path / 'offline'
     assert main(['globalize', str(bag), '--calib', str(calib), '--field', str(field),
                  '--out', str(out)]) == 0

@@ -1,10 +1,9 @@
 """Sphere centres: Jacobian, covariance against scatter, the RLSHS §3.2 chain against its
 CRLB with a background plane and 5 % outliers, and each bad input by name."""
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _synth import ball_scan, full_size, ray_noise_crlb
 
 from lsmetro_ros.core.sphere_fit import (
     fit_probed_sphere,
@@ -14,9 +13,6 @@ from lsmetro_ros.core.sphere_fit import (
     sphere_jacobian,
 )
 from lsmetro_ros.errors import DegenerateError, InputError
-
-sys.path.insert(0, str(Path(__file__).parent))  # the synthetic helpers beside this file
-from test_calib_synth import ball_scan, full_size, ray_noise_crlb  # noqa: E402
 
 R = 0.00635  # 0.5 in ball, m
 
@@ -118,7 +114,7 @@ def test_ransac_sphere_finds_inliers():
     rng = np.random.default_rng(5)
     p, _ = _cap(rng, 300, sigma=5e-6)
     junk = rng.uniform(-0.01, 0.01, (100, 3)) + [0.01, 0.02, 0.3]
-    c, r, mask = ransac_sphere(np.vstack([p, junk]), radius=R, radius_tolerance=R / 10,
+    c, _r, mask = ransac_sphere(np.vstack([p, junk]), radius=R, radius_tolerance=R / 10,
                                threshold=5e-5, rng=0)
     assert mask[:300].mean() > 0.95 and mask[300:].mean() < 0.2
     assert np.linalg.norm(c - [0.01, 0.02, 0.3]) < 1e-4  # a minimal-sample estimate
@@ -148,7 +144,7 @@ def test_bad_radius_argument():
 def test_radius_far_from_nominal():
     rng = np.random.default_rng(8)
     pts, _, _ = ball_scan(rng, R=R, radius_true=1.4 * R, outlier_frac=0.0)
-    with pytest.raises(DegenerateError, match='far from nominal|no sample has a radius'):
+    with pytest.raises(DegenerateError, match=r'far from nominal|no sample has a radius'):
         fit_spheres(pts, nominal_radius=R)
 
 

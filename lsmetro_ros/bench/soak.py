@@ -109,6 +109,7 @@ class RssSampler:
         self._thread.start()
 
     def stop(self) -> None:
+        """Stop sampling and wait for the sampler thread (5 s at most)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5)
@@ -136,12 +137,10 @@ def rss_growth(samples, t0_ns: int, t1_ns: int) -> dict:
     return out
 
 
-def _run_args(points: int, rate: float, clouds: int, timeout: float, idle_s: float = 5.0):
-    """bench.globalizer._dds_run's arguments; the subscriber stops ``idle_s`` after the
-    last delivered cloud (a stalled node must not end a soak early)."""
+def _run_args(points: int, rate: float, clouds: int, timeout: float):
+    """bench.globalizer._dds_run's arguments."""
     return argparse.Namespace(points=points, rate=rate, clouds=clouds, timeout=timeout,
-                              uncertainty='none', compute_threads=None, precision='float64',
-                              idle_s=idle_s)
+                              uncertainty='none', compute_threads=None, precision='float64')
 
 
 def sustainable_rate(diagnostics: dict) -> float | None:
@@ -190,9 +189,8 @@ def run(args) -> dict:
             idle = max(5.0, duration_s)        # a stall shows as a gap, it ends nothing
             # linger past 2 max_wait_s, as bench globalizer's overload run: the node counts a
             # cloud announced on /scanner/info and never received as lost after that long
-            res = B._dds_run('globalizer', _run_args(n, target, clouds, duration_s + 90.0,
-                                                     idle), Path(d), env, watch=sampler.watch,
-                             linger=6.0)
+            res = B._dds_run('globalizer', _run_args(n, target, clouds, duration_s + 90.0),
+                             Path(d), env, watch=sampler.watch, linger=6.0, idle=idle)
         finally:
             sampler.stop()
     recv = np.asarray(res['receive_ns'], dtype=np.int64)

@@ -1,4 +1,4 @@
-"""``lsmetro calibrate METHOD BAG_DIR --out CALIB.yaml``: the scanner extrinsics T_ics_scanner.
+r"""``lsmetro calibrate METHOD BAG_DIR --out CALIB.yaml``: the scanner extrinsics T_ics_scanner.
 
 METHOD is one of ``lsmetro`` (ours: one weighted adjustment of every observation, full
 6x6 covariance), ``rlshs-mnct`` (RLSHS §3: distance-constrained common points and the
@@ -21,7 +21,7 @@ nodes publish, no DDS) and prints the means over seeds that issue 5's targets ar
 Examples::
 
     lsmetro simulate rlshs-mnct --out out/mnct_bag --seed 1
-    lsmetro calibrate lsmetro out/mnct_bag --out out/calib.yaml --report out/calib.json \\
+    lsmetro calibrate lsmetro out/mnct_bag --out out/calib.yaml --report out/calib.json \
         --scenario rlshs-mnct
     lsmetro calibrate rlshs-mnct out/mnct_bag --out out/calib_rlshs.yaml --scenario rlshs-mnct
     lsmetro calibrate study --scenario rlshs-mnct --seeds 20 --json
@@ -62,6 +62,9 @@ def register(sub) -> None:
                         help='SMR radius of the tracker probe, m (iGPS eq. 4; default 0.5 in)')
         mp.add_argument('--frame-points', type=int, choices=(3, 4), default=4,
                         help='i5IS sensor frame from 3 or 4 receivers (iGPS section 2.2)')
+        mp.add_argument('--accept-poorly-determined', action='store_true',
+                        help='write a result that fails the observability check anyway, '
+                             'marked poorly_determined in the file')
         mp.add_argument('--quiet', action='store_true', help='no progress on stderr')
         mp.set_defaults(func=run_bag, method=m)
     s = msub.add_parser('study', help='all methods over many simulated seeds (issue 5 targets)')
@@ -91,7 +94,8 @@ def run_bag(args) -> int:
                                  certificates=args.certificates, scenario=args.scenario,
                                  truth=not args.no_truth, smr_radius=args.smr_radius,
                                  frame_points=args.frame_points,
-                                 progress=_progress(args.quiet))
+                                 progress=_progress(args.quiet),
+                                 accept_poorly_determined=args.accept_poorly_determined)
     _progress(args.quiet)(json.dumps({k: rep[k] for k in ('method', 'calibration_error_mm')
                                       if k in rep}, default=float))
     return 0

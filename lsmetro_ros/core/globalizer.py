@@ -127,6 +127,7 @@ class OutputBuffers:
         self.keep = keep
 
     def get(self, size: int) -> bytearray:
+        """The buffer of ``size`` bytes, made on first use (the oldest of ``keep`` goes)."""
         buf = self._bufs.get(size)
         if buf is None:
             if len(self._bufs) >= self.keep:
@@ -177,6 +178,7 @@ class Globalizer:
         self.counters[key] = self.counters.get(key, 0) + n
 
     def drop(self, reason: str, detail: str = '') -> None:
+        """Count a dropped cloud under ``reason`` and tell ``on_drop``."""
         self._count(f'dropped_{reason}')
         if self.on_drop is not None:
             self.on_drop(reason, detail)
@@ -215,6 +217,7 @@ class Globalizer:
         ``scan_id`` (an int, if the announcement has one): a gap in the ids is counted
         ``info_gaps`` (announcements lost: the clouds of those scans cannot be accounted)."""
         stamp_ns = int(stamp_ns)
+        self._count('announced')
         if isinstance(scan_id, int):
             if self._last_scan_id is not None and scan_id > self._last_scan_id + 1:
                 self._count('info_gaps', scan_id - self._last_scan_id - 1)
@@ -312,6 +315,7 @@ class Globalizer:
         self.pending = keep
 
     def transformer(self, h: CloudHeader) -> CloudTransformer:
+        """The cached transformer of ``h``'s point layout (built on first use)."""
         key = (tuple((f.name, f.offset, f.datatype, f.count) for f in h.fields), h.point_step)
         tr = self.transformers.get(key)
         if tr is None:

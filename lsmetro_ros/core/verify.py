@@ -108,8 +108,8 @@ def propagate_chain(points_local, cov_local, chains: Sequence[Sequence[ChainLink
     for i, chain in enumerate(chains):
         # inner parts q_k = T_{k+1} ... T_m p, outer rotations A_k = R_1 ... R_{k-1}
         Ts = [np.asarray(lk.T, dtype=np.float64) for lk in chain]
-        q = [None] * len(Ts)
         x = p[i].copy()
+        q = [x] * len(Ts)       # q[k]: the point in link k's child frame, filled below
         for k in range(len(Ts) - 1, -1, -1):
             q[k] = x
             x = Ts[k][:3, :3] @ x + Ts[k][:3, 3]
@@ -241,14 +241,17 @@ class SpacingResult:
 
     @property
     def passed(self) -> bool:
+        """Every distance error within the MPE limit."""
         return all(abs(r.error_m) <= self.mpe_limit_m for r in self.rows)
 
     @property
     def mpe_m(self) -> float:
+        """The largest absolute distance error (m)."""
         return max(abs(r.error_m) for r in self.rows)
 
     @property
     def me_m(self) -> float:
+        """The mean absolute distance error (m)."""
         return float(np.mean([abs(r.error_m) for r in self.rows]))
 
 

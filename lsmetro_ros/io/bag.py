@@ -85,7 +85,9 @@ class BagWriter:
     """Write a rosbag2 directory with MCAP storage from serialised CDR bytes.
 
     Use as a context manager (``close`` on exit writes the MCAP summary and metadata.yaml;
-    an exception inside the block still closes the bag so that what was written is kept)::
+    an exception inside the block still closes the MCAP file so that what was written is
+    kept, but writes no metadata.yaml: every reader then says the bag was not closed, and a
+    failed command leaves nothing that looks like a valid result)::
 
         with BagWriter(bag_dir) as w:
             w.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
@@ -140,7 +142,7 @@ class BagWriter:
             raise FileFormatError(self.path, 'exists already, not overwriting')
         try:
             self.path.mkdir(mode=0o755, parents=True)
-            self._file = open(self.mcap_path, 'xb')  # noqa: SIM115 (closed in close())
+            self._file = open(self.mcap_path, 'xb')  # closed in close()
         except FileExistsError:
             raise FileFormatError(self.path, 'exists already, not overwriting') from None
         except OSError as e:
@@ -168,8 +170,8 @@ class BagWriter:
     def __enter__(self) -> BagWriter:
         return self.open()
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, *exc) -> None:
+        self.close(complete=exc_type is None)
 
     @property
     def topics(self) -> dict[str, str]:
@@ -285,8 +287,9 @@ class BagWriter:
             'ros_distro': os.environ.get('ROS_DISTRO') or 'kilted',
         }}
 
-    def close(self) -> None:
-        """Write the MCAP summary and metadata.yaml (idempotent)."""
+    def close(self, *, complete: bool = True) -> None:
+        """Write the MCAP summary and metadata.yaml (idempotent); ``complete=False``: the
+        summary only (the bag reads as not closed)."""
         if not self._open:
             return
         self._open = False
@@ -303,7 +306,8 @@ class BagWriter:
             os.fsync(self._file.fileno())
         finally:
             self._file.close()
-        atomic_write_text(self.path / 'metadata.yaml', _yaml_text(meta))
+        if complete:
+            atomic_write_text(self.path / 'metadata.yaml', _yaml_text(meta))
         _fsync_dir(self.path)
 
 
@@ -596,7 +600,7 @@ def _summary_follows(f, size: int) -> bool:
 
 def _scan_file(path: Path, *, verify: bool, skip_bad: bool = False) -> _McapContents:
     try:
-        f = open(path, 'rb')  # noqa: SIM115
+        f = open(path, 'rb')
     except OSError as e:
         raise FileFormatError(path, f'cannot read: {e.strerror}') from None
     with f:
@@ -689,19 +693,23 @@ class Bag:
 
     @property
     def damaged(self) -> bool:
+        """True when the bag needed recovery to be read."""
         return self.recovery is not None
 
     @property
     def message_count(self) -> int:
+        """Messages in all files."""
         return sum(c.message_count for c in self.contents)
 
     @property
     def start_ns(self) -> int | None:
+        """Earliest message time (ns), None for an empty bag."""
         vals = [c.start_ns for c in self.contents if c.start_ns is not None]
         return min(vals) if vals else None
 
     @property
     def end_ns(self) -> int | None:
+        """Latest message time (ns), None for an empty bag."""
         vals = [c.end_ns for c in self.contents if c.end_ns is not None]
         return max(vals) if vals else None
 

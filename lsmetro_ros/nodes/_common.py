@@ -25,7 +25,7 @@ from __future__ import annotations
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import rclpy
 from rcl_interfaces.msg import (
@@ -160,6 +160,20 @@ class Param:
             return self.check[1]
         return None
 
+
+def _is_topic(name) -> bool:
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_topic_name import validate_topic_name
+
+    try:
+        return bool(validate_topic_name(name))
+    except InvalidTopicNameException:
+        return False
+
+
+#: ``Param(check=...)`` of a topic name, and of a list of them (rclpy's name rules)
+TOPIC = (_is_topic, 'a ROS topic name')
+TOPICS = (lambda names: all(_is_topic(n) for n in names), 'ROS topic names')
 
 _INTERVAL = re.compile(r'([\[(])\s*([-+0-9.eE]+)\s*,\s*([-+0-9.eE]+)\s*([\])])')
 
@@ -342,7 +356,7 @@ class SimInstrumentNode(Node):
 
     instrument = ''
     cell_instruments: tuple[str, ...] = ()
-    extra_params: dict[str, Param] = {}
+    extra_params: ClassVar[dict[str, Param]] = {}
 
     @classmethod
     def param_specs(cls) -> dict[str, Param]:
@@ -416,8 +430,13 @@ class SimInstrumentNode(Node):
             self.pubs[topic].publish(out)
             self.diag.published(topic)
             self.next_event += 1
-        if self._diag_period_ns > 0 and now_ns >= self._next_diag_ns:
-            self._next_diag_ns = (now_ns // self._diag_period_ns + 1) * self._diag_period_ns
+        # the plan's end is announced at once: a recorder checks its counts against it
+        plan_done = self.next_event == len(self.events) and not getattr(
+            self, '_plan_done_announced', False)
+        if plan_done or (self._diag_period_ns > 0 and now_ns >= self._next_diag_ns):
+            self._plan_done_announced = self.next_event == len(self.events)
+            if self._diag_period_ns > 0:
+                self._next_diag_ns = (now_ns // self._diag_period_ns + 1) * self._diag_period_ns
             left = len(self.events) - self.next_event
             self.diag.set(Diagnostics.OK, f'{left} events to come' if left else 'plan done')
             self.diag.publish(stamp_ns=now_ns)

@@ -1,4 +1,4 @@
-"""``field_builder``: the large-scale measurement field, from a bag or from live measurements.
+r"""``field_builder``: the large-scale measurement field, from a bag or from live measurements.
 
 With ``bag`` set, the node runs the same build as ``lsmetro field build`` (core/fieldbuild.py,
 pipeline/field.py) on that bag once, writes ``field_file`` (and ``report_file``) and publishes the
@@ -23,7 +23,7 @@ when building from a bag.
 
 Example::
 
-    field_builder --ros-args -p bag:=out/field_bag -p field_file:=out/field.yaml \\
+    field_builder --ros-args -p bag:=out/field_bag -p field_file:=out/field.yaml \
         -p scenario:=rlshs-field
 """
 from __future__ import annotations
@@ -63,7 +63,7 @@ PARAMS = {
                          read_only=True),
     'world_frame': C.Param('world', 'frame of the published field', read_only=True),
     'measurements_topic': C.Param('/tracker/measurements', 'live: the survey topic',
-                                  read_only=True),
+                                  read_only=True, check=C.TOPIC),
     'expected_measurements': C.Param(0, 'live: build when this many GCP rows arrived; 0 = '
                                      'when the survey is idle', '[0, 1000000000]'),
     'idle_timeout_s': C.Param(30.0, 'live: build after no GCP row came for this long (node '

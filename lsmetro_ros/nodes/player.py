@@ -55,7 +55,7 @@ PARAMS = {
                             '[0, 1e9]', read_only=True),
     'loop': C.Param(False, 'start over at the end (each lap shifted by the bag duration)'),
     'topics': C.Param(Parameter.Type.STRING_ARRAY, 'replay only these topics; empty = all',
-                      read_only=True),
+                      read_only=True, check=C.TOPICS),
     'publish_clock': C.Param(True, 'publish /clock (the bag time)', read_only=True),
     'clock_period': C.Param(0.01, '/clock ticks between messages (wall s); 0 = none',
                             '[0, 60]', read_only=True),
@@ -63,7 +63,7 @@ PARAMS = {
                            '[0, 3600]', read_only=True),
     'wait_for_subscribers': C.Param(Parameter.Type.STRING_ARRAY, 'topics that must have a '
                                     'subscriber before the first message (up to '
-                                    'wait_timeout)', read_only=True),
+                                    'wait_timeout)', read_only=True, check=C.TOPICS),
     'wait_timeout': C.Param(30.0, 'longest wait for wait_for_subscribers (wall s)',
                             '[0, 3600]', read_only=True),
     'depth': C.Param(100, 'reliable queue depth (clouds: at most 10)', '[1, 100000]',
@@ -83,8 +83,6 @@ class PlayerNode(Node):
         p = self.p = C.declare_params(self, PARAMS)
         if not p['bag']:
             raise FileFormatError('<bag>', 'parameter bag is not set')
-        if float(p['rate']) <= 0:
-            raise FileFormatError(p['bag'], f'rate must be > 0, got {p["rate"]}')
         # raises FileFormatError naming the bag; a damaged one warns once, here
         self.bag = Bag(p['bag'], on_warning=lambda line: self.get_logger().warning(line))
         self.info = {'topics': self.bag.topics, 'message_count': self.bag.message_count}

@@ -6,6 +6,7 @@ failed command left a partial bag that ``bag info`` accepted.
 """
 import hashlib
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -189,18 +190,8 @@ def test_globalize_failing_half_way_leaves_no_bag(tmp_path, monkeypatch, capsys)
     assert 'ends early (injected)' in capsys.readouterr().err
     assert not out.exists()
     _no_partials(tmp_path)
-    # and it works when nothing fails (the staging is renamed into place)
-    monkeypatch.undo()
-    assert main(['globalize', str(bag), '--calib', str(bag / 'calibration_true.yaml'),
-                 '--field', str(bag / 'field_true.yaml'), '--out', str(out)]) == 0
-    from lsmetro_ros.io.bag import bag_info
-
-    info = bag_info(out)
-    assert info['topics']['/global/points']['count'] > 0
-    assert [p.name for p in out.glob('*.mcap')] == ['glob.mcap']   # named after its folder
-    rep = json.loads((out / 'globalize.json').read_text())
-    assert rep['output'] == str(out)
-    _no_partials(tmp_path)
+    # (the success path, staging renamed into place: test_player_replay's offline
+    # globalize and test_demo read the bag at --out)
 
 
 def test_simulate_failing_half_way_leaves_no_bag(tmp_path, monkeypatch, capsys):
@@ -245,6 +236,7 @@ def test_simulate_force_keeps_foreign_files(tmp_path, monkeypatch):
             return {'frames': {}}
 
     def ok(cell, out, **kw):
+        assert out.name == 'bag'        # staged under the target's name (the MCAP's name)
         out.mkdir()
         (out / 'metadata.yaml').write_text('rosbag2_bagfile_information: {}\n')
         (out / 'run.mcap').write_bytes(b'mcap')
@@ -287,6 +279,25 @@ def test_field_build_failing_at_the_report_leaves_no_field_file(tmp_path, monkey
                  '--report', str(rep), '--quiet', '--bootstrap', '5']) == 0
     assert json.loads(rep.read_text())['field_file'] == str(out)
     assert sorted(p.name for p in tmp_path.iterdir()) == ['field.json', 'field.yaml']
+
+
+def test_leftovers_of_killed_runs_are_removed(tmp_path):
+    """A SIGKILLed run leaves its hidden staging folder; the next run removes it (only
+    when its process is gone)."""
+    import subprocess
+    import sys
+
+    dead = subprocess.run([sys.executable, '-c', 'import os; print(os.getpid())'],
+                          capture_output=True, text=True).stdout.strip()
+    left = tmp_path / f'.bag.partial-{dead}'
+    (left / 'bag').mkdir(parents=True)
+    (left / 'bag' / 'metadata.yaml').write_text('x')
+    alive = tmp_path / f'.bag.partial-{os.getppid()}'
+    alive.mkdir()
+    with O.staged_dir(tmp_path / 'bag', command='t') as stage:
+        (stage / 'a').write_text('a')
+    assert not left.exists() and alive.exists()
+    assert (tmp_path / 'bag' / 'a').read_text() == 'a'
 
 
 def test_staged_files_refuse_folders_and_clean_up(tmp_path):

@@ -21,6 +21,8 @@ from lsmetro_ros.errors import InputError  # noqa: E402
 from lsmetro_ros.nodes import _common as C  # noqa: E402
 from lsmetro_ros.nodes import _describe as D  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
 ROOT = Path(__file__).resolve().parents[2]
 BAG = ROOT / 'bags' / 'chen-lengths'
 
@@ -37,7 +39,9 @@ LIVE = {
     'globalizer': {'calibration_file', 'field_file', 'scanner_frame', 'world_frame',
                    'output_precision', 'uncertainty', 'scanner_sigma_m', 'max_pose_gap_s',
                    'exposure_s', 'stability_translation_m', 'stability_rotation_rad',
-                   'stability_chi2', 'max_wait_s', 'max_pending', 'publish_scanner_pose'},
+                   'stability_chi2', 'max_wait_s', 'max_pending', 'publish_scanner_pose',
+                   'max_pose_lead_s', 'health_window_s', 'drop_warn_ratio', 'drop_error_ratio',
+                   'clock_timeout_s'},
 }
 
 
@@ -89,7 +93,7 @@ def _overrides(name, files, **extra):
                            'use_sim_time': False},
             'recorder': {'output': str(d / f'bag_{len(list(d.iterdir()))}'), 'topics': ['/none']},
             'player': {'bag': str(BAG), 'topics': ['/none'], 'start_delay': 0.0},
-            'sim_clock': {'autostart': False}}.get(name, {})
+            'sim_clock': {'autostart': False, 'period': 0.1}}.get(name, {})
     return [Parameter(k, value=v) for k, v in {**base, **extra}.items()]
 
 
@@ -154,7 +158,8 @@ def test_every_parameter_has_the_descriptor_intended(nodes, name):
         spec = D.node_params(name)[pname]
         if spec.choices:
             assert all(repr(c) in d.additional_constraints for c in spec.choices)
-        assert spec.problem(spec.default) is None, f'{name} {pname}: invalid default'
+        if not isinstance(spec.default, Parameter.Type):      # typed, without a default
+            assert spec.problem(spec.default) is None, f'{name} {pname}: invalid default'
 
 
 @pytest.mark.parametrize('name', sorted(LIVE))
@@ -199,6 +204,9 @@ def test_live_changes_take_effect(nodes):
     assert g.core.poses.max_gap_ns == 500_000_000 and g.p['max_pose_gap_s'] == 0.5
     assert _set(g, 'output_precision', 'float32').successful
     assert g.core.cfg.precision == 'f4'
+    assert _set(g, 'max_pose_lead_s', 5.0).successful
+    assert g.core.cfg.max_pose_lead_ns == 5_000_000_000
+    assert _set(g, 'drop_warn_ratio', 0.5).successful and g.p['drop_warn_ratio'] == 0.5
     s = nodes['scanner']
     assert _set(s, 'decimate', 3).successful
     cloud = np.zeros(10, dtype=[('x', 'f4'), ('y', 'f4'), ('z', 'f4')])
@@ -216,15 +224,15 @@ def test_sim_clock_rate_change_applies_at_once(nodes, monkeypatch):
 
     wall = [1000.0]
     monkeypatch.setattr(sim_clock.time, 'monotonic', lambda: wall[0])
-    clk = nodes['sim_clock']          # 10x, ticks of 10 ms, not started
+    clk = nodes['sim_clock']          # 10x, ticks of 0.1 s, not started
     clk.start()
     wall[0] += 1.0
     clk._on_timer()
-    assert clk.next_tick == 1001       # ticks 0 .. 10 s
+    assert clk.next_tick == 101        # ticks 0 .. 10 s
     assert _set(clk, 'rate', 20.0).successful and clk.rate == 20.0
     wall[0] += 1.0
     clk._on_timer()
-    assert clk.next_tick == 3001       # 10 s + 1 s at 20x: up to 30 s, no jump back or ahead
+    assert clk.next_tick == 301        # 10 s + 1 s at 20x: up to 30 s, no jump back or ahead
     assert 'running at 20x' in clk.diag.message
 
 
@@ -239,6 +247,9 @@ def test_sim_clock_rate_change_applies_at_once(nodes, monkeypatch):
     ('scanner', 'seed', -1, 'parameter seed: expected an integer in [0, 4294967295]'),
     ('scanner', 'decimate', 2.0, 'parameter decimate: expected an integer'),
     ('recorder', 'compression', 'lz4', "one of 'zstd', 'none'"),
+    ('globalizer', 'output_topic', 'global points', 'parameter output_topic: expected a ROS '
+                                                    'topic name'),
+    ('recorder', 'topics', ['/ok', 'not ok'], 'parameter topics: expected ROS topic names'),
 ])
 def test_invalid_values_are_refused_at_start(ctx, files, name, param, value, match):
     with pytest.raises(InputError) as e:
@@ -336,3 +347,19 @@ def _node_topics(node):
                                   'feature_node', 'player', 'recorder'])
 def test_docs_topic_tables_are_the_nodes_topics(nodes, name):
     assert _doc_topics(name) == _node_topics(nodes[name])
+
+
+@pytest.mark.parametrize('name', sorted(LIVE))
+def test_params_files_hold_the_declared_defaults(name):
+    import yaml
+
+    path = ROOT / 'config' / 'params' / f'{name}.yaml'
+    values = yaml.safe_load(path.read_text())['/**']['ros__parameters']
+    specs = D.node_params(name)
+    assert set(values) - ROS_OWN <= set(specs), f'{path}: not a parameter of {name}'
+    for k, v in values.items():
+        if k in specs:
+            spec = specs[k]
+            assert Parameter.Type.from_parameter_value(v) == \
+                Parameter.Type.from_parameter_value(spec.default), f'{path}: {k} type'
+            assert spec.problem(v) is None and v == spec.default, f'{path}: {k}'
