@@ -16,6 +16,7 @@ pieces are :mod:`lsmetro_ros.core.cdr` (the wire format), :mod:`.pose_buffer` an
 """
 from __future__ import annotations
 
+import struct
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -77,6 +78,15 @@ def scanner_pose_world(ext: Extrinsics, station: str, T_station_ics, cov_station
 
 
 # --- the whole pipeline, shared by the node and the offline command ------------------------
+
+def _raw_stamp_ns(raw) -> int | None:
+    """The header stamp of a serialised PointCloud2 that does not parse (the 4-byte
+    encapsulation header, then sec int32 and nanosec uint32), None if too short."""
+    if len(raw) < 12:
+        return None
+    sec, nsec = struct.unpack_from('<iI', raw, 4)
+    return sec * 1_000_000_000 + nsec
+
 
 #: announced clouds (``/scanner/info``) waiting for their cloud, at most
 _MAX_ANNOUNCED = 4096
@@ -171,8 +181,13 @@ class Globalizer:
         self.buffers = OutputBuffers()
         self.last_process_s = 0.0
         self.clock_ns: int | None = None         # the newest clock seen (observe_clock)
-        self._seen: deque = deque(maxlen=64)     # stamps of the clouds received lately
+        # stamps of the clouds received lately (an announcement arriving after its cloud
+        # expects nothing) and of the clouds counted ``lost`` lately (one arriving after
+        # all is moved out of ``lost``): insertion-ordered dicts as bounded sets
+        self._seen: dict[int, None] = {}
+        self._lost: dict[int, None] = {}
         self._last_scan_id: int | None = None
+        self._missing_ids: dict[int, None] = {}  # scan ids counted in info_gaps lately
 
     def _count(self, key: str, n: int = 1) -> None:
         self.counters[key] = self.counters.get(key, 0) + n
@@ -219,17 +234,47 @@ class Globalizer:
         stamp_ns = int(stamp_ns)
         self._count('announced')
         if isinstance(scan_id, int):
-            if self._last_scan_id is not None and scan_id > self._last_scan_id + 1:
-                self._count('info_gaps', scan_id - self._last_scan_id - 1)
-            self._last_scan_id = scan_id
+            last = self._last_scan_id
+            if last is not None and scan_id > last + 1:
+                self._count('info_gaps', scan_id - last - 1)
+                for i in range(max(last + 1, scan_id - _MAX_ANNOUNCED), scan_id):
+                    self._remember(self._missing_ids, i)
+            elif scan_id in self._missing_ids:     # late, not lost: the gap was not one
+                del self._missing_ids[scan_id]
+                self.counters['info_gaps'] -= 1
+            if last is None or scan_id > last:
+                self._last_scan_id = scan_id
         self.exposures[stamp_ns] = int(exposure_ns)
         while len(self.exposures) > _MAX_ANNOUNCED:
             self.exposures.pop(next(iter(self.exposures)))
-        if stamp_ns not in self._seen:
+        if stamp_ns not in self._seen and stamp_ns not in self._lost:
             self.announced[stamp_ns] = t_arrival
         while len(self.announced) > _MAX_ANNOUNCED:
-            self.announced.pop(next(iter(self.announced)))
-            self.drop('lost', f'more than {_MAX_ANNOUNCED} announced clouds missing')
+            self._count_lost(next(iter(self.announced)),
+                             f'more than {_MAX_ANNOUNCED} announced clouds missing')
+
+    @staticmethod
+    def _remember(d: dict, stamp_ns: int) -> None:
+        d[stamp_ns] = None
+        while len(d) > _MAX_ANNOUNCED:
+            d.pop(next(iter(d)))
+
+    def _count_lost(self, stamp_ns: int, detail: str) -> None:
+        """An announced cloud given up (``lost``); remembered, so that if it arrives after
+        all it is moved out of ``lost`` (:meth:`_received`), not counted twice."""
+        del self.announced[stamp_ns]
+        self._remember(self._lost, stamp_ns)
+        self.drop('lost', detail)
+
+    def _received(self, stamp_ns: int) -> None:
+        """A cloud of ``stamp_ns`` came in (whatever becomes of it next: it is counted
+        there): no longer expected; if it was counted ``lost`` already, uncount that
+        (``late_after_lost``), so that each cloud is counted exactly once."""
+        self._remember(self._seen, stamp_ns)
+        self.announced.pop(stamp_ns, None)
+        if self._lost.pop(stamp_ns, 0) is None:
+            self.counters['dropped_lost'] -= 1
+            self._count('late_after_lost')
 
     def add_pose(self, stamp_ns: int, frame: str, position, q_xyzw, covariance, *,
                  now_ns: int | None = None) -> bool:
@@ -261,10 +306,13 @@ class Globalizer:
         """Validate one serialised cloud and queue it; process. False if it was dropped."""
         try:
             h = parse_pointcloud2_cdr(raw)
-            self._seen.append(h.stamp_ns)
-            self.announced.pop(h.stamp_ns, None)
+            self._received(h.stamp_ns)
             check_cloud(h, frame_id=self.cfg.scanner_frame)
         except CloudRejected as e:
+            if 'h' not in locals():      # unparseable: its stamp, if the header is there
+                stamp = _raw_stamp_ns(raw)
+                if stamp is not None:
+                    self._received(stamp)
             self.drop(e.reason, e.detail)
             return False
         if len(self.pending) >= self.cfg.max_pending:
@@ -282,8 +330,8 @@ class Globalizer:
             self.drop('no_pose', f'no pose after stamp {h.stamp_ns} ns within {max_wait} s')
         for stamp, t in list(self.announced.items()):
             if now - t > 2 * max_wait:
-                del self.announced[stamp]
-                self.drop('lost', f'cloud of stamp {stamp} ns announced, never received')
+                self._count_lost(stamp, f'cloud of stamp {stamp} ns announced, not received '
+                                 f'within {2 * max_wait} s')
 
     def flush(self) -> None:
         """Drop (``no_pose``) every cloud still waiting for its pose, count (``lost``) every
@@ -292,8 +340,7 @@ class Globalizer:
             _, h, _ = self.pending.popleft()
             self.drop('no_pose', f'no pose after stamp {h.stamp_ns} ns')
         for stamp in list(self.announced):
-            del self.announced[stamp]
-            self.drop('lost', f'cloud of stamp {stamp} ns announced, never received')
+            self._count_lost(stamp, f'cloud of stamp {stamp} ns announced, never received')
 
     def _exposure_ns(self, stamp_ns: int) -> int:
         return self.exposures.get(stamp_ns, self.cfg.exposure_ns)
