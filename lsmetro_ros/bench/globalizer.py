@@ -344,6 +344,7 @@ def _stats(res: dict, n_points: int, warmup: int) -> dict:
                          res.get('diagnostics', {}).items() if k.startswith('dropped_')},
         'transform_ms': res.get('diagnostics', {}).get('transform_ms'),
         'publish_ms': res.get('diagnostics', {}).get('publish_ms'),
+        'cloud_ms_median': res.get('diagnostics', {}).get('cloud_ms_median'),
     }
 
 
@@ -365,8 +366,9 @@ def accounting(sent: int, diagnostics: dict) -> dict:
 
 def _overload_run(args, env: dict, first: dict) -> dict:
     """The globalizer at ``args.overload`` times the rate it sustained in ``first``."""
-    per_cloud_ms = float(first['transform_ms'] or 0) + float(first['publish_ms'] or 0)
-    capacity_hz = 1000.0 / per_cloud_ms if per_cloud_ms > 0 else args.rate
+    from lsmetro_ros.bench.soak import sustainable_rate
+
+    capacity_hz = sustainable_rate(first) or args.rate
     rate = args.overload * capacity_hz
     print(f'bench globalizer: overload run, {args.overload_clouds} clouds at {rate:.1f} Hz '
           f'({args.overload} x {capacity_hz:.1f} Hz)', file=sys.stderr)

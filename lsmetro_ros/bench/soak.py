@@ -6,8 +6,9 @@ node -> subscriber, the package's transport profile):
 
 1. **probe**: ``--probe-clouds`` (30) clouds at ``--probe-hz`` (10); the node's own time
    per cloud on ``/diagnostics`` gives its sustainable rate on this machine now,
-   ``sustainable_rate_hz`` = 1000 / (transform_ms + publish_ms), as bench globalizer's
-   overload run derives it (a flat-out probe does not work: the node then globalizes
+   ``sustainable_rate_hz`` = 1000 / the median of transform_ms + publish_ms over the
+   probe's clouds (the node's ``cloud_ms_median``), as bench globalizer's overload run
+   derives it (a flat-out probe does not work: the node then globalizes
    nothing, see docs/reliability.md);
 2. **soak**: ``--factor`` (2) times that rate for ``--minutes``.  The node's resident memory
    is sampled every ``--sample-s`` s (``/proc/PID/status``: VmRSS, and RssAnon without the
@@ -144,10 +145,14 @@ def _run_args(points: int, rate: float, clouds: int, timeout: float):
 
 
 def sustainable_rate(diagnostics: dict) -> float | None:
-    """The node's own pace: 1000 / (transform_ms + publish_ms) of its last cloud, as bench
-    globalizer's overload run derives it."""
-    per_cloud_ms = float(diagnostics.get('transform_ms') or 0) + \
-        float(diagnostics.get('publish_ms') or 0)
+    """The node's own pace: 1000 / the median of its transform + publish time per cloud
+    over the probe's clouds (``cloud_ms_median``, the node's last 64). The last cloud's
+    ``transform_ms + publish_ms`` alone is the fallback (an older node): one quick cloud
+    made it 207 Hz once, and the soak at twice that aborted."""
+    per_cloud_ms = float(diagnostics.get('cloud_ms_median') or 0)
+    if per_cloud_ms <= 0:
+        per_cloud_ms = float(diagnostics.get('transform_ms') or 0) + \
+            float(diagnostics.get('publish_ms') or 0)
     return 1000.0 / per_cloud_ms if per_cloud_ms > 0 else None
 
 
@@ -174,7 +179,9 @@ def run(args) -> dict:
             rate0 = sustainable_rate(res['diagnostics'])
             probe = {'sent': res['published'], 'delivered': len(res['receive_ns']),
                      'transform_ms': res['diagnostics'].get('transform_ms'),
-                     'publish_ms': res['diagnostics'].get('publish_ms')}
+                     'publish_ms': res['diagnostics'].get('publish_ms'),
+                     'cloud_ms_median': res['diagnostics'].get('cloud_ms_median'),
+                     'cloud_ms_samples': res['diagnostics'].get('cloud_ms_samples')}
             if rate0 is None:
                 raise SoakError(f'bench soak: the probe delivered too few clouds: {probe}')
         out['sustainable_rate_hz'] = rate0

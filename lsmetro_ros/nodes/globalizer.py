@@ -24,6 +24,7 @@ import struct
 import time
 from collections import deque
 
+import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
@@ -152,6 +153,17 @@ class GlobalizerNode(Node):
         self._unlogged: dict[str, int] = {}
         self._timing = bool(os.environ.get('LSMETRO_GLOBALIZER_TIMING'))
         self._arrival = (float('nan'), time.perf_counter())
+        self._cloud_ms: deque = deque(maxlen=64)   # transform + publish of the last clouds
+        _affine_jit.set_threads(p['compute_threads'])
+        # load the compiled point loop (numba's cache, filled by scripts/setup.sh: about a
+        # second) before subscribing: meanwhile the first clouds would overflow the DDS
+        # queue and be lost. Not in a thread: a compiler thread holding the GIL could delay
+        # a Ctrl-C and hang the interpreter's exit
+        t0 = time.monotonic()
+        _affine_jit.warm_up()
+        if time.monotonic() - t0 > 3.0:
+            self.get_logger().info(f'point loop compiled in {time.monotonic() - t0:.1f} s '
+                                   '(cached for the next start)')
         depth = int(p['depth'])
         self.pub = self.create_publisher(PointCloud2, p['output_topic'], C.qos_subscriber(depth))
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, p['pose_output_topic'],
@@ -178,15 +190,6 @@ class GlobalizerNode(Node):
                           clock=wall)
         if p['reload_check_period_s'] > 0:
             self.create_timer(float(p['reload_check_period_s']), self._check_files, clock=wall)
-        _affine_jit.set_threads(p['compute_threads'])
-        # load the compiled point loop now (numba's cache, filled by scripts/setup.sh: about
-        # a second), not in a thread: a compiler thread holding the GIL could delay a
-        # Ctrl-C and hang the interpreter's exit
-        t0 = time.monotonic()
-        _affine_jit.warm_up()
-        if time.monotonic() - t0 > 3.0:
-            self.get_logger().info(f'point loop compiled in {time.monotonic() - t0:.1f} s '
-                                   '(cached for the next start)')
         self.get_logger().info(
             f"globalizer: {p['cloud_topic']} + {p['pose_topic']} -> {p['output_topic']} "
             f"({p['output_precision']}, uncertainty {p['uncertainty']}); calibration "
@@ -253,6 +256,10 @@ class GlobalizerNode(Node):
         v['last_motion_um'] = round(out.motion_m * 1e6, 3)
         v['transform_ms'] = round(self.core.last_process_s * 1e3, 2)
         v['publish_ms'] = round(publish_ms, 2)
+        # the node's pace, robust to a slow first cloud or a stalled one (bench soak)
+        self._cloud_ms.append(self.core.last_process_s * 1e3 + publish_ms)
+        v['cloud_ms_median'] = round(float(np.median(self._cloud_ms)), 3)
+        v['cloud_ms_samples'] = len(self._cloud_ms)
         if self._timing:
             age, t_in = self._arrival
             self.get_logger().info(f'cloud {out.stamp_ns}: received {age:.1f} ms after its '

@@ -112,3 +112,53 @@ def test_late_cloud_after_lost_is_moved_not_counted_twice():
     core.flush()
     assert core.counters['published'] + core.cloud_drops() == 2
     assert core.counters['dropped_queue_full'] == 1
+
+
+def test_sustainable_rate_is_the_median_not_the_last_cloud():
+    from lsmetro_ros.bench.soak import sustainable_rate
+
+    # the last cloud was quick (4.8 ms: 207 Hz), the median of the probe's 50 ms: 20 Hz
+    diag = {'transform_ms': '4.0', 'publish_ms': '0.83', 'cloud_ms_median': '50.0'}
+    assert sustainable_rate(diag) == pytest.approx(20.0)
+    assert sustainable_rate({'transform_ms': '40', 'publish_ms': '10'}) == pytest.approx(20.0)
+    assert sustainable_rate({}) is None
+
+
+@pytest.mark.ros
+def test_node_loads_its_point_loop_before_subscribing(tmp_path, monkeypatch):
+    """Else the first clouds wait in the DDS queue for the compiler and are lost."""
+    rclpy = pytest.importorskip('rclpy')
+    from rclpy.parameter import Parameter
+
+    from lsmetro_ros.io.extrinsics import (
+        Calibration,
+        Field,
+        Station,
+        write_calibration,
+        write_field,
+    )
+    from lsmetro_ros.nodes import globalizer as N
+
+    calib, fld = tmp_path / 'c.yaml', tmp_path / 'f.yaml'
+    write_calibration(calib, Calibration(np.eye(4), np.eye(6) * 1e-12, method='test'))
+    write_field(fld, Field({'tracker_1': Station('tracker_1', np.eye(4), np.eye(6) * 1e-12)},
+                           method='test'))
+    order = []
+    warm_up, create = N._affine_jit.warm_up, N.GlobalizerNode.create_subscription
+    monkeypatch.setattr(N._affine_jit, 'warm_up', lambda: (order.append('warm_up'),
+                                                           warm_up())[1])
+    monkeypatch.setattr(N.GlobalizerNode, 'create_subscription',
+                        lambda self, *a, **k: (order.append(a[1]),
+                                               create(self, *a, **k))[1])
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = N.GlobalizerNode(context=ctx, parameter_overrides=[
+            Parameter('calibration_file', value=str(calib)),
+            Parameter('field_file', value=str(fld))])
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    # (rclpy's own /clock subscription of use_sim_time comes first: no clouds there)
+    assert order.index('warm_up') < order.index('/scanner/points'), order
+    assert order.index('warm_up') < order.index('/scanner/info'), order
