@@ -14,8 +14,9 @@
   Throughput is (received - 1) * points / (last receipt - first receipt).
 * ``dropped``: clouds published and not received, globalizer run; ``relay_dropped``.
 * ``--overload F``: one more globalizer run at ``F`` times the rate the node sustains (its
-  per-cloud transform + publish time in the first run's diagnostics; the receive is not in
-  it, so the real overload is higher), ``--overload-clouds`` clouds. ``overload`` in the
+  median per-cloud transform + publish time in the first run's diagnostics, the node's
+  ``cloud_ms_median``; the receive is not in it, so the real overload is higher),
+  ``--overload-clouds`` clouds. ``overload`` in the
   JSON: ``sent`` (published by the publisher), ``globalized`` (the node's ``published``),
   ``counted_drops`` (its ``dropped_<reason>`` of clouds, ``lost`` included), ``dds_lost``
   (the QoS message-lost events, diagnostic), ``unaccounted = sent - globalized -
