@@ -193,6 +193,7 @@ def test_cli_refuses_and_writes_nothing_unless_accepted(tmp_path, monkeypatch, c
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)
 def test_igps_no_tracker_one_axis_simulated_cell(tmp_path):
     """The issue's reproduction on the simulated igps-cal cell with the M-B views turned
     about the view axis only (about a minute)."""
