@@ -376,7 +376,7 @@ def _conventional_position(pos, scanner, data):
     ps = np.array([scanner[i][0] for i in ids])
     pt = np.array([pos.tracker_mnct[i][0] for i in ids])
     T_t_s = rigid_transform(ps, pt)
-    nid, q_t, _, q_n = _pairs(pos.tracker_ics, data.ics_nominal)
+    _nid, q_t, _, q_n = _pairs(pos.tracker_ics, data.ics_nominal)
     T_t_i = rigid_transform(q_n, q_t)
     return invert(T_t_i) @ T_t_s, T_t_i
 

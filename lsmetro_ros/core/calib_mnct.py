@@ -96,7 +96,7 @@ def _conventional(data: MnctData) -> CalibrationResult:
         Cs = _scanner_marginal(pos, data.scanner_model, ids)
         T_t_s = T_t_i @ X
         c_ts = registration_covariance(T_t_s, ps, cov_b=Cs, cov_a=Ct)
-        nid, q_t, C_q, q_n = _pairs(pos.tracker_ics, data.ics_nominal)
+        _nid, _q_t, C_q, q_n = _pairs(pos.tracker_ics, data.ics_nominal)
         c_ti = registration_covariance(T_t_i, q_n, cov_b=np.eye(3) * data.ics_sigma ** 2,
                                        cov_a=C_q)
         T_i_t, c_it = invert_covariance(T_t_i, c_ti)
@@ -136,7 +136,7 @@ def _rlshs(data: MnctData, *, with_scale: bool = True) -> CalibrationResult:
         vq = [] if len(nid) < 4 else _default_virtuals(q_n)[:1]
         adj_q = distance_constrained_adjustment(q_t, C_q, q_n, cov_nominal=cq, virtuals=vq)
         bw_ti = bursa_wolf(q_n, adj_q.points, cov_s=cq, cov_r=C_q, with_scale=with_scale)
-        T_i_t, c_it = invert_covariance(bw_ti.T_r_s_rigid, bw_ti.cov_rigid)
+        T_i_t, _c_it = invert_covariance(bw_ti.T_r_s_rigid, bw_ti.cov_rigid)
         p_ics = transform_points(T_i_t, adj_t.points)
         # D_Pi of eq. 29: the tracker's point covariance (rotated into the ICS); the paper
         # does not carry the ICS pose uncertainty into the weights
@@ -165,7 +165,7 @@ def _lsmetro_adjustment(data: MnctData, X0, *, init=None):
         adj.add_pose(f'ics{k}', T_t_i if init is None else init[f'ics{k}'])
     for st in stations:
         pos = next(p for p in data.positions if p.station == st)
-        ids, pt, _, nom = _pairs(pos.tracker_mnct, data.mnct_nominal)
+        _ids, pt, _, nom = _pairs(pos.tracker_mnct, data.mnct_nominal)
         adj.add_pose(f'mnct:{st}', rigid_transform(nom, pt) if init is None
                      else init[f'mnct:{st}'])
     cm = np.eye(3) * data.mnct_sigma ** 2

@@ -75,6 +75,7 @@ class LsqResult:
 
     @property
     def variance_factor(self) -> float:
+        """The a-posteriori variance factor ``chi2 / dof`` (nan without redundancy)."""
         return self.chi2 / self.dof if self.dof > 0 else float('nan')
 
 
@@ -357,9 +358,11 @@ class AdjustmentResult:
 
     @property
     def variance_factor(self) -> float:
+        """The a-posteriori variance factor ``chi2 / dof`` (nan without redundancy)."""
         return self.chi2 / self.dof if self.dof > 0 else float('nan')
 
     def block(self, name: str) -> np.ndarray:
+        """The covariance block of the unknown ``name`` (6x6 pose or 3x3 point)."""
         i, n = self.index[name]
         return self.cov[i:i + n, i:i + n].copy()
 
@@ -375,12 +378,14 @@ class Adjustment:
 
     # ---- unknowns
     def add_pose(self, name: str, T0) -> None:
+        """A pose unknown (4x4 start ``T0``)."""
         if name in self.poses or name in self.points:
             raise InputError('name', 'a new unknown', name)
         self.poses[name] = np.array(T0, dtype=np.float64)
         self.order.append(name)
 
     def add_point(self, name: str, x0) -> None:
+        """A point unknown (start ``x0`` (3,))."""
         if name in self.poses or name in self.points:
             raise InputError('name', 'a new unknown', name)
         self.points[name] = np.array(x0, dtype=np.float64).reshape(3)
@@ -388,6 +393,8 @@ class Adjustment:
 
     # ---- observations
     def point_obs(self, y, cov, chain, point, *, tag=None) -> None:
+        """A point ``y`` (3,) with covariance ``cov`` modelled as the ``chain`` of poses
+        applied to ``point`` (an unknown's name or a fixed (3,) array)."""
         for name, s in chain:
             if name not in self.poses or s not in (1, -1):
                 raise InputError('chain', 'known pose names with sign +1 or -1', (name, s))
@@ -420,12 +427,14 @@ class Adjustment:
                          tag))
 
     def pose_prior(self, name, T, cov, *, tag=None) -> None:
+        """A prior ``T`` (4x4) with covariance ``cov`` (6x6) on the pose ``name``."""
         if name not in self.poses:
             raise InputError('name', 'a known pose', name)
         self.obs.append(('pose', np.asarray(T, dtype=np.float64),
                          np.asarray(cov, dtype=np.float64).reshape(6, 6), name, None, tag))
 
     def point_prior(self, name, x, cov, *, tag=None) -> None:
+        """A prior ``x`` (3,) with covariance ``cov`` (3x3) on the point ``name``."""
         if name not in self.points:
             raise InputError('name', 'a known point', name)
         self.obs.append(('prior', np.asarray(x, dtype=np.float64).reshape(3),

@@ -151,7 +151,7 @@ def _cap(rng, half_deg, n=2000, R=0.0127, sigma=5e-6):
 
 @pytest.mark.parametrize('radius', [None, 0.0127])
 def test_sphere_fit_on_a_2_degree_cap_refused(radius):
-    with pytest.raises(PoorlyDetermined, match='poorly determined.*centre') as ei:
+    with pytest.raises(PoorlyDetermined, match=r'poorly determined.*centre') as ei:
         fit_sphere(_cap(np.random.default_rng(0), 2.0), radius=radius, sigma=5e-6)
     assert 'wider part of the sphere' in str(ei.value)
     assert 'cap of 2' in str(ei.value)
