@@ -17,7 +17,7 @@ from lsmetro_ros.core.calib_metrics import (
     truth_errors,
 )
 from lsmetro_ros.core.handeye import AXYB_LABELS, solve_axyb
-from lsmetro_ros.core.lsq import Adjustment
+from lsmetro_ros.core.lsq import Adjustment, NotConverged
 from lsmetro_ros.core.observability import weakest_direction
 from lsmetro_ros.core.registration import registration_covariance, rigid_transform
 from lsmetro_ros.core.se3 import (
@@ -27,7 +27,7 @@ from lsmetro_ros.core.se3 import (
     point_covariance_from_pose,
     transform_points,
 )
-from lsmetro_ros.errors import ConvergenceError, DegenerateError, InputError, PoorlyDetermined
+from lsmetro_ros.errors import DegenerateError, InputError, PoorlyDetermined
 
 __all__ = ['calibrate_igps', 'igps_paper_error', 'igps_crlb']
 
@@ -153,7 +153,7 @@ def _igps_mb(data: IgpsData) -> CalibrationResult:
     except PoorlyDetermined as e:
         raise PoorlyDetermined('igps-no-tracker (M-B): T_ics_scanner', e.direction,
                                REMEDY['igps-no-tracker']) from None
-    except ConvergenceError as e:
+    except NotConverged as e:
         d, cond = weakest_direction(e.H, AXYB_LABELS)
         raise PoorlyDetermined('igps-no-tracker (M-B): T_ics_scanner', d,
                                REMEDY['igps-no-tracker'],

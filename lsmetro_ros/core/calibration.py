@@ -33,6 +33,8 @@ sigma passes the method's limit (:data:`LIMITS`) is refused with
 """
 from __future__ import annotations
 
+from typing import Any
+
 from lsmetro_ros.core.calib_events import (
     ROLES,
     IgpsData,
@@ -72,7 +74,8 @@ def calibrate(method: str, data, *, truth: dict | None = None, limits: dict | No
               accept_poorly_determined: bool = False) -> CalibrationResult:
     """Dispatch ``method`` on a calibration run (:class:`MnctData` or :class:`IgpsData`);
     ``limits`` override the method's :data:`LIMITS`."""
-    kw = {'truth': truth, 'limits': limits, 'accept_poorly_determined': accept_poorly_determined}
+    kw: dict[str, Any] = {'truth': truth, 'limits': limits,
+                          'accept_poorly_determined': accept_poorly_determined}
     if method not in METHODS:
         raise InputError('method', f'one of {METHODS}', method)
     if isinstance(data, MnctData):

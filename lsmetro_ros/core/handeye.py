@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lsmetro_ros.core.lsq import so3_left_jac_inv, solve
+from lsmetro_ros.core.lsq import NotConverged, so3_left_jac_inv, solve
 from lsmetro_ros.core.observability import observability
 from lsmetro_ros.core.se3 import (
     _compose_jacobians,
@@ -37,7 +37,7 @@ from lsmetro_ros.core.se3 import (
     make_transform,
     skew,
 )
-from lsmetro_ros.errors import ConvergenceError, DegenerateError, InputError, PoorlyDetermined
+from lsmetro_ros.errors import DegenerateError, InputError, PoorlyDetermined
 
 __all__ = ['HandEye', 'solve_axb', 'shah_axyb', 'refine_axyb', 'solve_axyb', 'so3_left_jac_inv',
            'axyb_residual_jacobians']
@@ -235,7 +235,7 @@ def refine_axyb(A, B, X0, Y0, *, cov_A=None, cov_B=None, max_iter: int = 30,
     except DegenerateError:
         raise PoorlyDetermined('AX=YB', 'unobservable: singular normal matrix (the '
                                'rotations share one axis?)', _REMEDY) from None
-    except ConvergenceError as e:   # a near-singular problem wanders: say so if it is
+    except NotConverged as e:   # a near-singular problem wanders: say so if it is
         observability(e.H, AXYB_LABELS, max_condition=max_condition, what='AX=YB',
                       remedy=_REMEDY)
         raise

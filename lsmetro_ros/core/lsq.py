@@ -47,9 +47,9 @@ from scipy.stats import norm as _norm
 from lsmetro_ros.core.se3 import boxminus, boxplus, skew
 from lsmetro_ros.errors import ConvergenceError, DegenerateError, InputError, PoorlyDetermined
 
-__all__ = ['LsqResult', 'solve', 'snoop', 'Snooping', 'huber_weights', 'inner_constraints',
-           'numerical_jacobian',
-           'so3_left_jac_inv', 'Adjustment', 'AdjustmentResult']
+__all__ = ['LsqResult', 'NotConverged', 'solve', 'snoop', 'Snooping', 'huber_weights',
+           'inner_constraints', 'numerical_jacobian', 'so3_left_jac_inv', 'Adjustment',
+           'AdjustmentResult']
 
 
 # ============================================================== the engine
@@ -79,6 +79,15 @@ class LsqResult:
         return self.chi2 / self.dof if self.dof > 0 else float('nan')
 
 
+class NotConverged(ConvergenceError):
+    """The solve did not converge; ``state`` and ``H`` are where it stopped (a caller can
+    tell a wandering, poorly determined problem from a slow one)."""
+
+    def __init__(self, msg: str, state: Any, H: Any):
+        super().__init__(msg)
+        self.state, self.H = state, H
+
+
 def huber_weights(r, groups, k: float = 1.5) -> np.ndarray:
     """Per-row IRLS weights of the Huber loss on each observation's whitened norm."""
     r = np.asarray(r, float)
@@ -100,9 +109,15 @@ def _scaled(H):
     return np.sqrt(np.maximum(Hd, 1e-300))
 
 
-def _condition(H, G=None) -> float:
+def _dense(M: Any) -> np.ndarray:
+    """A numpy array of ``M`` (dense or scipy.sparse)."""
+    toarray = getattr(M, 'toarray', None)    # scipy.sparse (the stubs' issparse hides it)
+    return np.asarray(toarray() if toarray is not None else M)
+
+
+def _condition(H: Any, G: Any = None) -> float:
     """Condition of the correlation form of H (of ``H + G G^T`` in an inner datum)."""
-    Hd = H.toarray() if sp.issparse(H) else H
+    Hd = _dense(H)
     if G is not None:
         Hd = Hd + G @ G.T * max(np.max(np.diag(Hd)), 1.0)
     D = _scaled(Hd)
@@ -114,7 +129,7 @@ def _step(H, g, backend, G):
     """``d`` solving ``H d = -g`` (Jacobi-scaled; minimum norm along an inner datum)."""
     if G is not None:   # bordered system [[H, G], [G^T, 0]]
         n, d = G.shape
-        Hd = H.toarray() if sp.issparse(H) else H
+        Hd = _dense(H)
         K = np.block([[Hd, G], [G.T, np.zeros((d, d))]])
         return -np.linalg.solve(K, np.r_[g, np.zeros(d)])[:n]
     D = _scaled(H)
@@ -226,16 +241,14 @@ def solve(residuals, retract, x0, *, backend: str = 'dense', max_iter: int = 30,
         if np.max(np.abs(step * d)) < tol or abs(chi2_old - chi2) < 1e-12 * max(chi2, 1):
             break
     else:
-        err = ConvergenceError(f'{what} did not converge in {max_iter} iterations')
-        err.state, err.H = x, H     # where it stopped: the caller may diagnose why
-        raise err
+        raise NotConverged(f'{what} did not converge in {max_iter} iterations', x, H)
     cond = _condition(H, G) if backend == 'dense' or n <= 2000 else float('nan')
     if cond > max_condition:
         raise PoorlyDetermined(what, 'the normal matrix is near singular', '',
                                detail=f'condition {cond:.3g} > {max_condition:.3g}')
     sw = np.sqrt(w)
-    Jw = (sp.csr_matrix(J).multiply(sw[:, None]).tocsr() if backend == 'sparse'
-          else np.asarray(J) * sw[:, None])
+    Jw: Any = (sp.csr_matrix(sp.csr_matrix(J).multiply(sw[:, None])) if backend == 'sparse'
+               else np.asarray(J) * sw[:, None])
     out = LsqResult(state=x, chi2=chi2, dof=m - n + nfix + ndef, iterations=it,
                     condition=cond, H=H, J=Jw, r=r * sw, groups=groups, weights=w,
                     datum=G if G is not None else fixed)
@@ -285,11 +298,11 @@ class Snooping:
 def snoop(res: LsqResult, *, alpha: float = 0.001, scale_by_variance_factor=False) -> Snooping:
     """Data snooping on ``res`` (see the module docstring); ``alpha`` the per-test level
     (two-sided critical value of the w-test)."""
-    J = res.J.toarray() if sp.issparse(res.J) else np.asarray(res.J)
+    J = _dense(res.J)
     if res.cov is not None:
         Q = res.cov
     else:
-        Q = np.linalg.pinv(res.H.toarray() if sp.issparse(res.H) else res.H, hermitian=True)
+        Q = np.linalg.pinv(_dense(res.H), hermitian=True)
     JQ = J @ Q
     Qvv = np.eye(J.shape[0]) - JQ @ J.T
     q = np.clip(np.diag(Qvv), 1e-300, None)
@@ -304,7 +317,7 @@ def snoop(res: LsqResult, *, alpha: float = 0.001, scale_by_variance_factor=Fals
         stat[gi] = float(v @ np.linalg.pinv(Qg, hermitian=True) @ v) / s0 ** 2
         dof[gi] = int(np.linalg.matrix_rank(Qg, tol=1e-9))
     p = _chi2.sf(stat, np.maximum(dof, 1))
-    return Snooping(w=w, q=q, group_stat=stat, group_dof=dof, group_p=p,
+    return Snooping(w=w, q=q, group_stat=stat, group_dof=dof, group_p=np.asarray(p, float),
                     critical=float(_norm.isf(alpha / 2)))
 
 
@@ -569,6 +582,6 @@ class Adjustment:
         self.last = sol
         return AdjustmentResult(poses={k: v.copy() for k, v in self.poses.items()},
                                 points={k: v.copy() for k, v in self.points.items()},
-                                cov=sol.cov, index=idx, chi2=sol.chi2,
+                                cov=np.asarray(sol.cov), index=idx, chi2=sol.chi2,
                                 dof=nobs - npar, iterations=sol.iterations,
                                 condition=sol.condition, residuals=res)
