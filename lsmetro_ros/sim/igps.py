@@ -37,8 +37,8 @@ import numpy as np
 from lsmetro_ros.core.se3 import invert, transform_points
 from lsmetro_ros.io.schema import Reader as _Reader
 from lsmetro_ros.sim import scene as sc
+from lsmetro_ros.sim.instruments import InstrumentSpec, instrument_spec
 from lsmetro_ros.sim.robot import s_to_ns
-from lsmetro_ros.sim.scenario import InstrumentSpec, instrument_spec
 from lsmetro_ros.sim.tracker import ARCSEC, fit_pose, fit_pose_batch
 
 RECEIVER_FIELDS = ([(n, 'f8') for n in ('x', 'y', 'z', 'cov_xx', 'cov_xy', 'cov_xz',

@@ -24,7 +24,7 @@ import numpy as np
 
 from lsmetro_ros.core.se3 import boxplus, interpolate_pose, invert, make_transform
 from lsmetro_ros.io.schema import Reader as _Reader
-from lsmetro_ros.sim.scenario import InstrumentSpec, instrument_spec
+from lsmetro_ros.sim.instruments import InstrumentSpec, instrument_spec
 from lsmetro_ros.sim.scene import orthonormal_frame
 
 NS = 1_000_000_000

@@ -36,7 +36,7 @@ import numpy as np
 
 from lsmetro_ros.errors import FileFormatError
 from lsmetro_ros.io.schema import Reader as _Reader
-from lsmetro_ros.sim.scenario import InstrumentSpec, instrument_spec
+from lsmetro_ros.sim.instruments import InstrumentSpec, instrument_spec
 from lsmetro_ros.sim.scene import ray_cast
 
 CLOUD_DTYPE = np.dtype([('x', '<f4'), ('y', '<f4'), ('z', '<f4'), ('intensity', '<f4')])

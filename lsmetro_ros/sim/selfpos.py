@@ -54,7 +54,7 @@ class SelfPositioning:
         """From a scanner instrument file's ``self_positioning`` mapping; ``sigma_scale``
         multiplies the target noise (a what-if)."""
         from lsmetro_ros.io.schema import Reader as _Reader
-        from lsmetro_ros.sim.scenario import instrument_spec
+        from lsmetro_ros.sim.instruments import instrument_spec
 
         spec = instrument_spec(spec, 'structured_light_scanner')
         rd = _Reader(spec.path)

@@ -30,7 +30,7 @@ from lsmetro_ros.core.network import (
 from lsmetro_ros.core.registration import umeyama
 from lsmetro_ros.core.se3 import make_transform
 from lsmetro_ros.io.schema import Reader as _Reader
-from lsmetro_ros.sim.scenario import InstrumentSpec, instrument_spec
+from lsmetro_ros.sim.instruments import InstrumentSpec, instrument_spec
 
 ARCSEC = np.pi / (180.0 * 3600.0)
 
