@@ -35,195 +35,35 @@ import numpy as np
 
 from lsmetro_ros.core import verify as vf
 from lsmetro_ros.core.se3 import transform_points
-from lsmetro_ros.errors import DegenerateError
-from lsmetro_ros.io import topics as tp
+from lsmetro_ros.reproduce.chen_ring import RING_METRIC, ring_rows, ring_seed
+from lsmetro_ros.reproduce.chen_stations import (
+    PAPER,
+    SelfPositioned,
+    fits_per_scan,
+    local_fits,
+    placed_centre,
+    scans,
+    selfpos_rng,
+    station_maps,
+    tracker_points,
+)
 from lsmetro_ros.verify import common as cm
 
-PAPER = 'Chen'
+__all__ = [
+    'BUDGET_PAPER_MM', 'DELTA_R_PAPER_M', 'LENGTHS', 'PAPER', 'RING_METRIC', 'SelfPositioned',
+    'combined', 'lengths_test', 'local_fits', 'reproduce', 'ring_rows', 'ring_seed',
+    'rows_from_runs', 'run_seed', 'scanner_only', 'station_maps',
+]
+
 LENGTHS = {'AB': (1, 2, 127.7948), 'AC': (1, 3, 329.9191), 'AD': (1, 4, 487.4985),
            'AE': (1, 5, 1015.1636), 'AF': (1, 6, 2211.4268)}
 BUDGET_PAPER_MM = 0.0963
 DELTA_R_PAPER_M = 0.0816e-3
 
 
-def _scans(events) -> tuple[dict, dict]:
-    """``({scan_id: T_world_scanner true}, {scan_id: xyz (N, 3) scanner frame, m})``."""
-    truth = {int(e.payload['scan_id']): np.asarray(e.payload['T']) for e in events
-             if e.topic == '/sim/truth/scanner_pose'}
-    clouds = {}
-    for e in events:
-        if e.topic == tp.SCANNER_POINTS:
-            c = e.payload['cloud']
-            clouds[int(e.payload['scan_id'])] = np.stack([c['x'], c['y'], c['z']],
-                                                         axis=1).astype(np.float64)
-    return truth, clouds
-
-
-def _fits_per_scan(cell, events, *, radius, sigma, gate_m=0.01):
-    """``{scan_id: {nest id: (centre_scanner, cov, inlier points (N, 3) scanner frame)}}``,
-    labelled by the true scanner pose."""
-    from lsmetro_ros.core.sphere_fit import fit_spheres
-
-    truth_pose, clouds = _scans(events)
-    nests = {i: np.asarray(r['xyz']) for i, r in cell.targets.items()
-             if r['type'] == 'nest' and r.get('scan_ball')}
-    ids = np.array(sorted(nests))
-    P = np.array([nests[i] for i in ids])
-    out = {}
-    for sid, xyz in clouds.items():
-        try:
-            fits = fit_spheres(xyz, nominal_radius=radius, known_radius=True, sigma=sigma,
-                               seed=sid)
-        except DegenerateError:
-            fits = []
-        got = {}
-        for f in fits:
-            w = transform_points(truth_pose[sid], f.centre[None])[0]
-            d = np.linalg.norm(P - w, axis=1)
-            j = int(np.argmin(d))
-            if d[j] <= gate_m and int(ids[j]) not in got:
-                got[int(ids[j])] = (np.asarray(f.centre), np.asarray(f.cov_centre),
-                                    xyz[f.inliers])
-        out[sid] = got
-    return out
-
-
-# ------------------------------------------------------------------ self-positioning
-
-def _artifact_T(cell, name: str) -> np.ndarray:
-    return cell.scenario.artifact(name).T_world_artifact
-
-
-def _rrts(cell) -> np.ndarray:
-    """(M, 3) world positions of the RRTs of ``options.rrt`` (a grid or circles)."""
-    from lsmetro_ros.sim.selfpos import grid_targets
-
-    o = cell.scenario.options['rrt']
-    T = _artifact_T(cell, o['artifact'])
-    if 'grid' in o:
-        g = o['grid']
-        return grid_targets(T, g['x'], g['y'], float(g['spacing_m']))
-    pts = []
-    for c in o['circles']:
-        r = float(c['radius_m'])
-        n = int(np.ceil(2 * np.pi * r / float(c['spacing_m'])))
-        a = 2 * np.pi * np.arange(n) / n
-        pts.append(np.stack([r * np.cos(a), r * np.sin(a), np.zeros(n)], axis=1))
-    return transform_points(T, np.vstack(pts))
-
-
-def _sweep(cell, lo: float, hi: float, step_m: float) -> np.ndarray:
-    """(F, 4, 4) true frame poses along ``options.sweep`` between ``lo`` and ``hi`` (line: m
-    along the artifact's x; arc: degrees), one frame per ``step_m`` of footprint travel."""
-    from lsmetro_ros.sim.scene import orthonormal_frame
-
-    o = cell.scenario.options['sweep']
-    T_art = _artifact_T(cell, o['artifact'])
-    frames = []
-    if 'line' in o:
-        y = float(o['line'].get('y', 0.0))
-        for x in np.arange(lo, hi + 1e-9, step_m):
-            T = np.eye(4)
-            T[:3, 3] = [x, y, 0.0]
-            frames.append(T_art @ T)
-    else:
-        r, z = float(o['arc']['radius_m']), float(o['arc'].get('z_m', 0.0))
-        n = max(int(np.ceil(np.deg2rad(hi - lo) * r / step_m)), 1)
-        for a in np.deg2rad(np.linspace(lo, hi, n + 1)):
-            radial = np.array([np.cos(a), np.sin(a), 0.0])
-            T = np.eye(4)
-            T[:3, :3] = orthonormal_frame(-radial + np.array([0, 0, 1.0]),
-                                          np.array([-np.sin(a), np.cos(a), 0.0]))
-            T[:3, 3] = r * radial + [0.0, 0.0, z]
-            frames.append(T_art @ T)
-    return np.array(frames)
-
-
-def _station_coordinate(cell, T_world_scanner) -> float:
-    """Where along the sweep a station looks (line: m; arc: degrees in [0, 360))."""
-    o = cell.scenario.options['sweep']
-    p = transform_points(np.linalg.inv(_artifact_T(cell, o['artifact'])),
-                         np.asarray(T_world_scanner)[:3, 3][None])[0]
-    if 'line' in o:
-        return float(p[0])
-    return float(np.rad2deg(np.arctan2(p[1], p[0])) % 360.0)
-
-
-class SelfPositioned:
-    """The MAXscan's own registration of one run (:mod:`lsmetro_ros.sim.selfpos`).
-
-    ``model(points_world)``: where the one continuous scan over the whole sweep (scanner
-    only) puts points; ``local(sid, points_scanner)``: station ``sid`` scanned on its own
-    (its sweep over the station's footprint), in that station's scanner frame.
-    """
-
-    def __init__(self, cell, truth_pose: dict, rng, *, sigma_scale: float = 1.0):
-        from lsmetro_ros.sim import selfpos as sp
-
-        self.sp = sp
-        self.par = sp.SelfPositioning.from_instrument(
-            cell.scenario.instruments['scanner'], sigma_scale=sigma_scale)
-        o = cell.scenario.options['sweep']
-        rrt = _rrts(cell)
-        step = self.par.frame_step_m
-        if 'line' in o:
-            lo, hi = (float(v) for v in o['line']['x'])
-            half = float(o['station_half_width_m'])
-        else:
-            lo, hi = (float(v) for v in o['arc']['deg'])
-            half = float(o['station_half_width_deg'])
-        self.frames = _sweep(cell, lo, hi, step)
-        self.E = sp.error_transforms(sp.track(self.frames, rrt, rng, self.par), self.frames)
-        self.truth = truth_pose
-        self.station = {}
-        for sid in sorted(truth_pose):
-            c = _station_coordinate(cell, truth_pose[sid])
-            if 'line' in o:   # a station's own scan starts and ends on the RRTs as well
-                fr = _sweep(cell, max(c - half, lo), min(c + half, hi), step)
-            else:
-                fr = _sweep(cell, c - half, c + half, step)
-            self.station[sid] = (fr, sp.error_transforms(sp.track(fr, rrt, rng, self.par), fr))
-
-    def model(self, points_world) -> np.ndarray:
-        return self.sp.distort(points_world, self.frames, self.E)
-
-    def local(self, sid: int, points_scanner) -> np.ndarray:
-        T = self.truth[sid]
-        fr, E = self.station[sid]
-        w = self.sp.distort(transform_points(T, np.asarray(points_scanner).reshape(-1, 3)),
-                            fr, E)
-        return transform_points(np.linalg.inv(T), w)
-
-
-def _tracker_points(events):
-    """``{target id: (mean xyz (3,), cov (3, 3) of the mean)}`` of the tracker survey."""
-    rows = cm.tracker_rows(events)
-    out = {}
-    for tid in np.unique(rows['target_id']):
-        m = rows['target_id'] == tid
-        x = np.stack([rows['x'][m], rows['y'][m], rows['z'][m]], axis=1)
-        C = np.zeros((m.sum(), 3, 3))
-        for a, b in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)):
-            key = 'cov_' + 'xyz'[a] + 'xyz'[b]
-            C[:, a, b] = C[:, b, a] = rows[key][m]
-        from lsmetro_ros.core.fusion import fuse_points
-        out[int(tid)] = fuse_points(x, C)
-    return out
-
-
 def _lengths(coords: dict) -> dict[str, float]:
     return {n: float(np.linalg.norm(coords[a] - coords[b])) for n, (a, b, _) in LENGTHS.items()
             if a in coords and b in coords}
-
-
-def _placed_centre(c_world, pts_world, place) -> np.ndarray:
-    """Where a ball's centre lands when each of its points is placed by ``place`` (the frame
-    that acquired it): the known-radius sphere fit linearised in the small displacements
-    ``delta_i = place(p_i) - p_i``, ``dc = (sum n n^T)^-1 sum n (n . delta)``."""
-    d = place(pts_world) - pts_world
-    n = pts_world - c_world
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    return c_world + np.linalg.solve(n.T @ n, n.T @ np.einsum('ij,ij->i', n, d))
 
 
 def scanner_only(fits: dict, spos: SelfPositioned) -> dict[int, np.ndarray]:
@@ -233,52 +73,9 @@ def scanner_only(fits: dict, spos: SelfPositioned) -> dict[int, np.ndarray]:
     for sid, f in fits.items():
         T = spos.truth[sid]
         for i, (c, _, pts) in f.items():
-            seen.setdefault(i, []).append(_placed_centre(
+            seen.setdefault(i, []).append(placed_centre(
                 transform_points(T, c[None])[0], transform_points(T, pts), spos.model))
     return {i: np.mean(v, axis=0) for i, v in seen.items()}
-
-
-def local_fits(fits: dict, spos: SelfPositioned) -> dict:
-    """``{sid: {id: (centre, cov)}}``: the balls as each station scanned on its own places
-    them (its scanner frame)."""
-    out = {}
-    for sid, f in fits.items():
-        T = spos.truth[sid]
-        fr, E = spos.station[sid]
-
-        def place(w, fr=fr, E=E):
-            return spos.sp.distort(w, fr, E)
-        out[sid] = {i: (transform_points(np.linalg.inv(T), _placed_centre(
-            transform_points(T, c[None])[0], transform_points(T, pts), place)[None])[0], C)
-            for i, (c, C, pts) in f.items()}
-    return out
-
-
-def station_maps(fits: dict, tracker: dict, *, method: str, ref_ids) -> dict:
-    """Per station ``(map points_local -> tracker frame, T (4, 4) or None, Registration or
-    None, residuals (N, 3))`` from its reference nests (>= 3), by Chen's 7-parameter
-    similarity (``chen``) or the weighted rigid registration (``lsmetro``)."""
-    from lsmetro_ros.core.registration import weighted_rigid
-    from lsmetro_ros.core.similarity import chen_similarity
-
-    out = {}
-    for sid in sorted(fits):
-        f = fits[sid]
-        refs = [i for i in sorted(f) if i in ref_ids and i in tracker]
-        if len(refs) < 3:
-            continue
-        pl = np.array([f[i][0] for i in refs])
-        pw = np.array([tracker[i][0] for i in refs])
-        if method == 'chen':
-            r = chen_similarity(pl, pw, start='umeyama')
-            out[sid] = ((lambda p, r=r: r.scale * np.asarray(p) @ r.R.T + r.t), None,
-                        pw - (r.scale * pl @ r.R.T + r.t))
-        else:
-            r = weighted_rigid(pl, pw, cov_b=np.array([f[i][1] for i in refs]),
-                               cov_a=np.array([tracker[i][1] for i in refs]))
-            out[sid] = ((lambda p, T=r.T_a_b: transform_points(T, np.asarray(p))), r,
-                        r.residuals_a)
-    return out
 
 
 def combined(fits: dict, tracker: dict, *, method: str, ref_ids) -> tuple[dict, dict, float]:
@@ -313,12 +110,6 @@ def combined(fits: dict, tracker: dict, *, method: str, ref_ids) -> tuple[dict, 
     return coords, covs, rms
 
 
-def _selfpos_rng(seed: int) -> np.random.Generator:
-    """The self-positioning noise stream of a seed (its own: a what-if on the target noise
-    reuses the same draws, scaled)."""
-    return np.random.default_rng([int(seed), 6021])
-
-
 def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 1.0,
              selfpos_scale: float = 1.0, fits: dict | None = None, say=None
              ) -> dict[str, Any]:
@@ -342,12 +133,12 @@ def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 
     events = cell.events() if fits is None else cell.events('tracker') + cell.events('truth')
     radius = float(c.get('ball_diameter_mm', 38.1)) * 5e-4
     if fits is None:
-        fits = _fits_per_scan(cell, events, radius=radius,
-                              sigma=float(c.get('scanner_sigma_mm', 0.025)) * 1e-3)
+        fits = fits_per_scan(cell, events, radius=radius,
+                             sigma=float(c.get('scanner_sigma_mm', 0.025)) * 1e-3)
     say(f'seed {seed}: {sum(len(v) for v in fits.values())} ball views in {len(fits)} stations')
-    truth_pose, _ = _scans([e for e in events if e.topic == '/sim/truth/scanner_pose'])
-    spos = SelfPositioned(cell, truth_pose, _selfpos_rng(seed), sigma_scale=selfpos_scale)
-    tracker = _tracker_points(events)
+    truth_pose, _ = scans([e for e in events if e.topic == '/sim/truth/scanner_pose'])
+    spos = SelfPositioned(cell, truth_pose, selfpos_rng(seed), sigma_scale=selfpos_scale)
+    tracker = tracker_points(events)
     refs = {i for i, r in cell.targets.items() if r['artifact'] == 'references'}
     out: dict[str, Any] = {'seed': seed}
     out['scanner_only'] = _lengths(scanner_only(fits, spos))
@@ -370,101 +161,6 @@ def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 
     out['sigma_lsmetro'] = sig
     out['true'] = _lengths(true)
     out['fits'] = fits
-    return out
-
-
-# ------------------------------------------------------------------ the ring gauge (§4)
-
-def _bore_mask(cell, points_world, *, crop_m: float) -> np.ndarray:
-    """(N,) bool: the bore points of a globalized cloud, within ``crop_m`` of the nominal bore
-    surface and 5 mm clear of its two edges (the operator's crop on the nominal ring)."""
-    o = cell.scenario.options['ring']
-    T = _artifact_T(cell, o['artifact'])
-    q = transform_points(np.linalg.inv(T), points_world)
-    rho = np.hypot(q[:, 0], q[:, 1])
-    r0 = float(o['diameter_mm']) * 5e-4
-    h = float(o['height_m'])
-    return (np.abs(rho - r0) < crop_m) & (q[:, 2] < -0.005) & (q[:, 2] > -h + 0.005)
-
-
-def _bore_points(cell, points_world, *, crop_m: float) -> np.ndarray:
-    return points_world[_bore_mask(cell, points_world, crop_m=crop_m)]
-
-
-def _fit_bore(cell, points_world):
-    """The cylinder fit and its radial deviation profile: (180,) median residual (m) per 2 deg
-    of azimuth about the fitted axis (NaN where a bin is empty)."""
-    from lsmetro_ros.core.cylinder_fit import fit_cylinder
-
-    o = cell.scenario.options['ring']
-    T = _artifact_T(cell, o['artifact'])
-    f = fit_cylinder(points_world, axis0=T[:3, 2], centre0=T[:3, 3],
-                     radius0=float(o['diameter_mm']) * 5e-4)
-    q = (points_world[f.inliers] - f.centre) @ T[:3, :3]
-    az = np.rad2deg(np.arctan2(q[:, 1], q[:, 0])) % 360.0
-    b = np.minimum((az // 2).astype(int), 179)
-    prof = np.full(180, np.nan)
-    res = f.residuals[f.inliers]
-    for k in np.unique(b):
-        prof[k] = np.median(res[b == k])
-    return f, prof
-
-
-def ring_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 1.0,
-              selfpos_scale: float = 1.0, scenario='chen-ring', cache: dict | None = None,
-              say=None) -> dict[str, Any]:
-    """One repetition of the ring gauge: the bore diameter scanner only and combined.
-
-    Scanner only: the bore points of all stations placed by one continuous scan's
-    self-positioning around the ring; combined: each station's points (its own
-    self-positioned scan) mapped into the tracker frame by its reference nests (Chen's
-    similarity, or the weighted rigid registration for lsmetro); then one cylinder fitted to
-    the bore points (core/cylinder_fit.py).  quick: 3 of the 6 stations (half the bore).
-
-    cache : ``out['cache']`` of a previous run of the same seed (the scans and ball fits; a
-    what-if on the tracker or self-positioning noise reuses them).
-    """
-    from lsmetro_ros.sim.cell import Cell
-
-    say = say or (lambda m: None)
-    c = cfg.get('ring', {})
-    grid = c.get('grid_spacing_m_quick' if quick else 'grid_spacing_m')
-    scen = cm.reduced_scenario(scenario, stations=3) if quick else scenario
-    cell = Cell(scen, seed=seed, grid_spacing_m=grid, tracker_noise_scale=noise_scale)
-    events = cell.events() if cache is None else cell.events('tracker')
-    if cache is None:
-        truth_pose, clouds = _scans(events)
-        lc = cfg.get('lengths', {})
-        fits = _fits_per_scan(cell, events,
-                              radius=float(lc.get('ball_diameter_mm', 38.1)) * 5e-4,
-                              sigma=float(lc.get('scanner_sigma_mm', 0.025)) * 1e-3)
-        crop = float(c.get('crop_mm', 3.0)) * 1e-3
-        # the bore region, cropped once with the true pose (the crop, a few mm, is far wider
-        # than any registration error; the final crop below is on the estimated points)
-        bore = {sid: xyz[_bore_mask(cell, transform_points(truth_pose[sid], xyz),
-                                    crop_m=2 * crop)] for sid, xyz in clouds.items()}
-        cache = {'truth_pose': truth_pose, 'fits': fits, 'bore': bore}
-    truth_pose, fits, bore = cache['truth_pose'], cache['fits'], cache['bore']
-    say(f'ring seed {seed}: {sum(len(v) for v in bore.values())} bore points, '
-        f'{sum(len(v) for v in fits.values())} ball views in {len(fits)} stations')
-    crop = float(c.get('crop_mm', 3.0)) * 1e-3
-    spos = SelfPositioned(cell, truth_pose, _selfpos_rng(seed), sigma_scale=selfpos_scale)
-    d_true = float(cell.scenario.options['ring']['diameter_mm']) * 1e-3
-    out: dict[str, Any] = {'seed': seed, 'true_diameter': d_true}
-    pts = np.vstack([spos.model(transform_points(truth_pose[s], bore[s])) for s in bore])
-    f, prof = _fit_bore(cell, _bore_points(cell, pts, crop_m=crop))
-    out['scanner_only'] = {'diameter': f.diameter, 'roundness': f.roundness,
-                           'n': f.n_inliers, 'profile': prof}
-    tracker = _tracker_points(events)
-    refs = {i for i, r in cell.targets.items() if r['artifact'] == 'references'}
-    lf = local_fits(fits, spos)
-    for m in ('chen', 'lsmetro'):
-        maps = station_maps(lf, tracker, method=m, ref_ids=refs)
-        pts = np.vstack([maps[s][0](spos.local(s, bore[s])) for s in bore if s in maps])
-        f, prof = _fit_bore(cell, _bore_points(cell, pts, crop_m=crop))
-        out[m] = {'diameter': f.diameter, 'roundness': f.roundness, 'n': f.n_inliers,
-                  'sigma_fit': 2 * f.sigma_radius, 'stations': len(maps), 'profile': prof}
-    out['cache'] = cache
     return out
 
 
@@ -516,40 +212,6 @@ def rows_from_runs(runs, cfg: dict, ring_runs=None) -> list[cm.Row]:
                        note='the paper neglects it (after fusion)'))
     rows.extend(ring_rows(ring_runs or []))
     return rows
-
-
-RING_METRIC = 'Ring gauge 500.125 mm diameter mean |error|'
-
-
-def ring_rows(ring_runs) -> list[cm.Row]:
-    """The ring gauge rows (Chen §4, Fig. 12: plotted, no numbers in the text)."""
-    if not ring_runs:
-        return [cm.missing(PAPER, f'{RING_METRIC}, {how}', None, 'ring gauge not run')
-                for how in ('scanner only', 'combined')]
-    e = {m: [abs(r[m]['diameter'] - r['true_diameter']) * 1e3 for r in ring_runs]
-         for m in ('scanner_only', 'chen', 'lsmetro')}
-    # form error seen in the bore: peak-to-valley of the median radial deviation per 2 deg
-    # (the raw points' peak-to-valley, ``roundness``, is dominated by the point noise)
-    rnd = {m: cm.seed_stats([float(np.nanmax(r[m]['profile']) - np.nanmin(r[m]['profile']))
-                             * 1e3 for r in ring_runs])['mean'] for m in e}
-    n = len(ring_runs)
-    return [
-        cm.Row(PAPER, f'{RING_METRIC}, scanner only', None, cm.seed_stats(e['scanner_only'])
-               ['mean'], None, None,
-               note='paper: Fig. 12 (plotted, no numbers in the text); bore diameter of a '
-                    'cylinder fitted to the bore points, the MAXscan self-positioned around '
-                    'the ring',
-               detail={'seeds': n, 'std': cm.seed_stats(e['scanner_only'])['std'],
-                       'form_pv_mm': rnd['scanner_only']}),
-        cm.Row(PAPER, f'{RING_METRIC}, combined', None, cm.seed_stats(e['chen'])['mean'],
-               cm.seed_stats(e['lsmetro'])['mean'], None,
-               note='paper: Fig. 12 (plotted); each station tied to the tracker by its '
-                    'reference nests (paper: 7-parameter similarity; lsmetro: weighted rigid), '
-                    'one cylinder fitted to all bore points',
-               detail={'seeds': n, 'std_chen': cm.seed_stats(e['chen'])['std'],
-                       'std_lsmetro': cm.seed_stats(e['lsmetro'])['std'],
-                       'form_pv_mm': {k: rnd[k] for k in ('chen', 'lsmetro')}}),
-    ]
 
 
 def reproduce(out_dir, *, seeds: int = 5, quick: bool = False, config: str = 'chen',
