@@ -4,23 +4,26 @@
 globalizer benchmark's three processes (bench/globalizer.py: publisher -> ``globalizer``
 node -> subscriber, the package's transport profile):
 
-1. **probe**: ``--probe-clouds`` clouds published as fast as the publisher can; the node's
-   output rate while its input queue is full is its sustainable rate on this machine now
-   (``sustainable_rate_hz``: one over the median interval between delivered clouds);
+1. **probe**: ``--probe-clouds`` (30) clouds at ``--probe-hz`` (10); the node's own time
+   per cloud on ``/diagnostics`` gives its sustainable rate on this machine now,
+   ``sustainable_rate_hz`` = 1000 / (transform_ms + publish_ms), as bench globalizer's
+   overload run derives it (a flat-out probe does not work: the node then globalizes
+   nothing, see docs/reliability.md);
 2. **soak**: ``--factor`` (2) times that rate for ``--minutes``.  The node's resident memory
    is sampled every ``--sample-s`` s (``/proc/PID/status``: VmRSS, and RssAnon without the
    mapped shared-memory segments).  ``rss_growth_pct`` = median of the last window over
    the median of the first window after warm-up (window and warm-up: 20 % of the run, at
    most 60 s each; the clock starts at the first delivered cloud).
 
-Drops: ``sent`` (publisher) - ``globalized`` (the node's ``published`` counter on
-``/diagnostics``) - ``counted_drops`` (the sum of its ``dropped_<reason>`` counters) =
-``unaccounted``; ``unaccounted_ratio`` = unaccounted / sent.  Targets (issue 10):
-``rss_growth_pct`` < 5 over 10 minutes, ``unaccounted_ratio`` <= 0.01 (``pass``).
+Drops (bench globalizer's ``accounting``): ``sent`` (publisher) - ``globalized`` (the
+node's ``published`` counter on ``/diagnostics``) - ``counted_drops`` (the sum of its
+``dropped_<reason>`` counters of clouds) = ``unaccounted``; ``unaccounted_ratio`` =
+unaccounted / sent (negative: clouds counted twice).  Targets (issue 10):
+``rss_growth_pct`` < 5 over 10 minutes, ``|unaccounted_ratio|`` <= 0.01 (``pass``).
 ``offered_rate_hz`` is what the publisher achieved (it can fall short of the target on a
 loaded machine: ``overload_achieved`` = offered / sustainable), estimated as sent over the
-span of the delivered clouds' stamps (a short run overestimates it by the few clouds lost
-before the first and after the last delivered one).  ``memcpy_GBps``: the
+span of the delivered clouds' stamps: the clouds lost before the first delivered one (the
+node's start-up: counted ``lost``) make it an overestimate on a short run.  ``memcpy_GBps``: the
 memory-copy bound of the machine on the output message (bench/globalizer's probe).
 """
 from __future__ import annotations
@@ -35,18 +38,26 @@ from pathlib import Path
 
 import numpy as np
 
+from lsmetro_ros.errors import LsmetroError
+
 NS = 1_000_000_000
 TARGET_RSS_GROWTH_PCT = 5.0
 TARGET_UNACCOUNTED = 0.01
 
 
+class SoakError(LsmetroError):
+    """A soak run that cannot give its numbers (the node stalled, no diagnostics)."""
+
+
 def add_arguments(parser) -> None:
     parser.add_argument('--minutes', type=float, default=10.0, help='soak duration (min)')
-    parser.add_argument('--points', type=int, default=300_000, help='points per cloud')
+    parser.add_argument('--points', type=int, default=100_000, help='points per cloud')
     parser.add_argument('--factor', type=float, default=2.0,
                         help='offered rate / sustainable rate (default 2)')
-    parser.add_argument('--probe-clouds', type=int, default=40,
-                        help='clouds of the sustainable-rate probe (published flat out)')
+    parser.add_argument('--probe-clouds', type=int, default=30,
+                        help='clouds of the sustainable-rate probe')
+    parser.add_argument('--probe-hz', type=float, default=10.0,
+                        help='their rate (Hz): well below the node\'s capacity')
     parser.add_argument('--sustainable-hz', type=float, default=None,
                         help='skip the probe and take this sustainable rate (Hz)')
     parser.add_argument('--sample-s', type=float, default=1.0, help='RSS sampling period (s)')
@@ -98,6 +109,7 @@ class RssSampler:
         self._thread.start()
 
     def stop(self) -> None:
+        """Stop sampling and wait for the sampler thread (5 s at most)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5)
@@ -125,29 +137,18 @@ def rss_growth(samples, t0_ns: int, t1_ns: int) -> dict:
     return out
 
 
-def drop_accounting(sent: int | None, diagnostics: dict) -> dict:
-    """sent - globalized - counted drops (the node's /diagnostics counters)."""
-    globalized = int(float(diagnostics.get('published', 0)))
-    reasons = {k[len('dropped_'):]: int(float(v)) for k, v in diagnostics.items()
-               if k.startswith('dropped_')}
-    counted = sum(reasons.values())
-    out = {'sent': sent, 'globalized': globalized, 'counted_drops': counted,
-           'drop_reasons': reasons, 'unaccounted': None, 'unaccounted_ratio': None}
-    if sent:
-        out['unaccounted'] = sent - globalized - counted
-        out['unaccounted_ratio'] = out['unaccounted'] / sent
-    return out
-
-
 def _run_args(points: int, rate: float, clouds: int, timeout: float):
+    """bench.globalizer._dds_run's arguments."""
     return argparse.Namespace(points=points, rate=rate, clouds=clouds, timeout=timeout,
                               uncertainty='none', compute_threads=None, precision='float64')
 
 
-def sustainable_rate(res: dict) -> float | None:
-    """One over the median interval between delivered clouds (the node's pace)."""
-    r = np.diff(np.asarray(res['receive_ns'], dtype=np.int64))
-    return float(NS / np.median(r)) if r.size >= 3 else None
+def sustainable_rate(diagnostics: dict) -> float | None:
+    """The node's own pace: 1000 / (transform_ms + publish_ms) of its last cloud, as bench
+    globalizer's overload run derives it."""
+    per_cloud_ms = float(diagnostics.get('transform_ms') or 0) + \
+        float(diagnostics.get('publish_ms') or 0)
+    return 1000.0 / per_cloud_ms if per_cloud_ms > 0 else None
 
 
 def run(args) -> dict:
@@ -166,16 +167,16 @@ def run(args) -> dict:
         if args.sustainable_hz:
             rate0, probe = float(args.sustainable_hz), {'given': True}
         else:
-            print(f'bench soak: probe, {args.probe_clouds} clouds of {n} points flat out',
-                  file=sys.stderr)
-            res = B._dds_run('globalizer', _run_args(n, 1000.0, args.probe_clouds, 60.0),
-                             Path(d), env)
-            rate0 = sustainable_rate(res)
+            print(f'bench soak: probe, {args.probe_clouds} clouds of {n} points at '
+                  f'{args.probe_hz} Hz', file=sys.stderr)
+            res = B._dds_run('globalizer', _run_args(n, args.probe_hz, args.probe_clouds,
+                                                     60.0), Path(d), env)
+            rate0 = sustainable_rate(res['diagnostics'])
             probe = {'sent': res['published'], 'delivered': len(res['receive_ns']),
                      'transform_ms': res['diagnostics'].get('transform_ms'),
                      'publish_ms': res['diagnostics'].get('publish_ms')}
             if rate0 is None:
-                raise RuntimeError(f'bench soak: the probe delivered too few clouds: {probe}')
+                raise SoakError(f'bench soak: the probe delivered too few clouds: {probe}')
         out['sustainable_rate_hz'] = rate0
         out['probe'] = probe
         target = float(args.factor) * rate0
@@ -185,24 +186,36 @@ def run(args) -> dict:
               file=sys.stderr)
         sampler = RssSampler(args.sample_s)
         try:
-            res = B._dds_run('globalizer', _run_args(n, target, clouds, duration_s + 60.0),
-                             Path(d), env, watch=sampler.watch)
+            idle = max(5.0, duration_s)        # a stall shows as a gap, it ends nothing
+            # linger past 2 max_wait_s, as bench globalizer's overload run: the node counts a
+            # cloud announced on /scanner/info and never received as lost after that long
+            res = B._dds_run('globalizer', _run_args(n, target, clouds, duration_s + 90.0),
+                             Path(d), env, watch=sampler.watch, linger=6.0, idle=idle)
         finally:
             sampler.stop()
     recv = np.asarray(res['receive_ns'], dtype=np.int64)
     lat = np.asarray(res['latency_ns'], dtype=np.int64)
-    out.update(drop_accounting(res['published'], res['diagnostics']))
+    if res['published'] is None:
+        raise SoakError('bench soak: the publisher did not finish (the subscriber stopped '
+                           f'{idle:.0f} s after the last delivered cloud, at '
+                           f'{(recv[-1] - recv[0]) / NS if recv.size else 0:.0f} s): the '
+                           'node stalled; fewer --points or a less loaded machine')
+    if recv.size < 2:
+        raise SoakError(f'bench soak: {recv.size} cloud(s) delivered of '
+                           f'{res["published"]} sent; diagnostics {res["diagnostics"]}')
+    if not res['diagnostics']:
+        raise SoakError('bench soak: no /diagnostics from the globalizer reached the '
+                           'subscriber: its counts are unknown')
+    out.update(B.accounting(res['published'], res['diagnostics']))
     out['received'] = int(recv.size)
-    if recv.size >= 2:
-        stamps = recv - lat                      # publication times of the delivered clouds
-        span = (stamps.max() - stamps.min()) / NS + 1.0 / target
-        out['offered_rate_hz'] = res['published'] / span if res['published'] else None
-        out['duration_s'] = float((recv[-1] - recv[0]) / NS)
-        out['latency_ms_p50'] = float(np.percentile(lat, 50) / 1e6)
-        out.update(rss_growth(sampler.samples, int(recv[0]), int(recv[-1])))
-    else:
-        out.update({'offered_rate_hz': None, 'duration_s': 0.0, 'latency_ms_p50': None,
-                    **rss_growth(sampler.samples, 0, 0)})
+    stamps = recv - lat                          # publication times of the delivered clouds
+    span = (stamps.max() - stamps.min()) / NS + 1.0 / target
+    out['offered_rate_hz'] = res['published'] / span if res['published'] else None
+    out['duration_s'] = float((recv[-1] - recv[0]) / NS)
+    out['max_delivery_gap_s'] = float(np.diff(recv).max() / NS)
+    out['delivered_rate_hz'] = (recv.size - 1) / out['duration_s'] if out['duration_s'] else None
+    out['latency_ms_p50'] = float(np.percentile(lat, 50) / 1e6)
+    out.update(rss_growth(sampler.samples, int(recv[0]), int(recv[-1])))
     out['overload_achieved'] = (out['offered_rate_hz'] / rate0) if out['offered_rate_hz'] \
         else None
     out['node_transform_ms_last'] = res['diagnostics'].get('transform_ms')
@@ -213,5 +226,5 @@ def run(args) -> dict:
     out['pass'] = bool(out['rss_growth_pct'] is not None
                        and out['rss_growth_pct'] < TARGET_RSS_GROWTH_PCT
                        and out['unaccounted_ratio'] is not None
-                       and out['unaccounted_ratio'] <= TARGET_UNACCOUNTED)
+                       and abs(out['unaccounted_ratio']) <= TARGET_UNACCOUNTED)
     return out

@@ -4,6 +4,7 @@
 """
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
@@ -54,6 +55,8 @@ def calibration_file(result, prov) -> object:
              'n_positions': rep.get('n_positions'),
              'sigma_translation_m': rep['sigma_translation_mm'] * 1e-3,
              'sigma_rotation_rad': rep['sigma_rotation_deg'] * 3.141592653589793 / 180}
+    if getattr(result, 'poorly_determined', None):
+        extra['poorly_determined'] = result.poorly_determined
     return Calibration(result.T_ics_scanner, result.cov, method=result.method,
                        residuals=residuals, provenance=prov, extra=extra)
 
@@ -67,15 +70,19 @@ def run_data(events, certs, *, progress=None, smr_radius=0.00635, frame_points=4
     if any(a.get('type') == 'sphere_board' for a in arts.values()) and \
             certs.get('rig', {}).get('igps_receivers'):
         return igps_data_from_events(events, certs, smr_radius=smr_radius,
-                                     frame_points=frame_points, progress=progress)
-    return mnct_data_from_events(events, certs, progress=progress)
+                                     frame_points=frame_points, progress=progress,
+                                     streams=tp.CALIBRATION_STREAMS)
+    return mnct_data_from_events(events, certs, progress=progress,
+                                 streams=tp.CALIBRATION_STREAMS)
 
 
 def calibrate_bag(method: str, bag, out, *, report=None, certificates=None, scenario=None,
                   truth: bool = True, smr_radius: float = 0.00635, frame_points: int = 4,
-                  progress=None) -> dict:
+                  progress=None, accept_poorly_determined: bool = False) -> dict:
     """Calibrate ``T_ics_scanner`` by ``method`` from the run recorded in ``bag``; write the
-    calibration file ``out`` (and the report JSON ``report``); returns the report."""
+    calibration file ``out`` (and the report JSON ``report``); returns the report.  A poorly
+    determined result raises PoorlyDetermined (nothing written) unless
+    ``accept_poorly_determined``: then it is written with ``poorly_determined``."""
     from lsmetro_ros.core.calibration import calibrate
     from lsmetro_ros.io.extrinsics import write_calibration
     from lsmetro_ros.io.fileio import load_yaml, provenance, write_json_atomic
@@ -97,7 +104,11 @@ def calibrate_bag(method: str, bag, out, *, report=None, certificates=None, scen
     truth_path = bag / 'truth.yaml'
     if truth_path.exists() and truth:
         truth_data = load_yaml(truth_path)
-    res = calibrate(method, data, truth=truth_data)
+    res = calibrate(method, data, truth=truth_data,
+                    accept_poorly_determined=accept_poorly_determined)
+    if res.poorly_determined:
+        print(f'warning: writing a poorly determined calibration (--accept-poorly-determined):'
+              f' {res.poorly_determined}', file=sys.stderr)
     res.report['time_s'] = time.perf_counter() - t0
     res.report['certificates'] = src
     prov = provenance(f'lsmetro calibrate {method}', {'bag': bag})

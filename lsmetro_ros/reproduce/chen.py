@@ -165,6 +165,7 @@ def run_seed(seed: int, cfg: dict, *, quick: bool = False, noise_scale: float = 
 
 
 def rows_from_runs(runs, cfg: dict, ring_runs=None) -> list[cm.Row]:
+    """The Chen report's rows (lengths, ring gauge, eq. 16 budget) from the seeds' runs."""
     rows = []
     for n, (_, _, std_mm) in LENGTHS.items():
         ref = std_mm * 1e-3

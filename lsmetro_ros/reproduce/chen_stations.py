@@ -154,9 +154,11 @@ class SelfPositioned:
             self.station[sid] = (fr, sp.error_transforms(sp.track(fr, rrt, rng, self.par), fr))
 
     def model(self, points_world) -> np.ndarray:
+        """World points as the self-positioned scanner measures them (its drift applied)."""
         return self.sp.distort(points_world, self.frames, self.E)
 
     def local(self, sid: int, points_scanner) -> np.ndarray:
+        """Scan ``sid``'s points with its station's self-positioning error (scanner frame)."""
         T = self.truth[sid]
         fr, E = self.station[sid]
         w = self.sp.distort(transform_points(T, np.asarray(points_scanner).reshape(-1, 3)),

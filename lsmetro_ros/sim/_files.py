@@ -29,7 +29,7 @@ def merge(base, child):
         for k, v in child.items():
             if v is None:
                 out.pop(k, None)
-            elif v == {} or isinstance(v, dict) and 'matrix' in v:
+            elif v == {} or (isinstance(v, dict) and 'matrix' in v):
                 out[k] = copy.deepcopy(v)   # {} is no inheritance; a matrix is a whole pose
             else:
                 out[k] = merge(base[k], v) if k in base else copy.deepcopy(v)

@@ -47,6 +47,7 @@ class Artifact:
     occludes: bool
 
     def nest_ids(self) -> list[int]:
+        """Ids of the SMR nests of this artifact."""
         return [e.id for e in self.elements if e.type == 'nest']
 
 
@@ -70,6 +71,7 @@ class Scenario:
     raw: dict[str, Any]
 
     def artifact(self, name: str) -> Artifact:
+        """The artifact called ``name`` (KeyError if there is none)."""
         for a in self.artifacts:
             if a.name == name:
                 return a
