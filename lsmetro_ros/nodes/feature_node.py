@@ -162,7 +162,9 @@ class FeatureNode(Node):
             feats = [f for f in self.map.features() if f.kind == kind]
             arr = features_array(feats)
             pub.publish(cloud_to_msg(arr, frame_id=self.p['world_frame'], stamp_ns=t))
+            self.diag.published(pub.topic_name)     # announced: the recorder's accounting
         self.pub_markers.publish(self._markers(stamp))
+        self.diag.published(self.pub_markers.topic_name)
 
     def _markers(self, stamp):
         from lsmetro_ros.io.markers import ellipsoid_markers
