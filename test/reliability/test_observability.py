@@ -151,7 +151,7 @@ def _cap(rng, half_deg, n=2000, R=0.0127, sigma=5e-6):
 
 @pytest.mark.parametrize('radius', [None, 0.0127])
 def test_sphere_fit_on_a_2_degree_cap_refused(radius):
-    with pytest.raises(PoorlyDetermined, match='poorly determined.*centre') as ei:
+    with pytest.raises(PoorlyDetermined, match=r'poorly determined.*centre') as ei:
         fit_sphere(_cap(np.random.default_rng(0), 2.0), radius=radius, sigma=5e-6)
     assert 'wider part of the sphere' in str(ei.value)
     assert 'cap of 2' in str(ei.value)
@@ -193,6 +193,7 @@ def test_cli_refuses_and_writes_nothing_unless_accepted(tmp_path, monkeypatch, c
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)
 def test_igps_no_tracker_one_axis_simulated_cell(tmp_path):
     """The issue's reproduction on the simulated igps-cal cell with the M-B views turned
     about the view axis only (about a minute)."""
