@@ -274,7 +274,8 @@ class RecorderNode(Node):
         the gap warnings (each also logged) the first time."""
         import json
 
-        if not self.writer._open:
+        writer = getattr(self, 'writer', None)   # None: the constructor refused to start
+        if writer is None or not writer._open:
             return []
         gaps = self.report_gaps()
         for line in gaps:
