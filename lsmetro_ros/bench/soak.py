@@ -4,12 +4,10 @@
 globalizer benchmark's three processes (bench/globalizer.py: publisher -> ``globalizer``
 node -> subscriber, the package's transport profile):
 
-1. **probe**: ``--probe-clouds`` (30) clouds at ``--probe-hz`` (10); the node's own time
-   per cloud on ``/diagnostics`` gives its sustainable rate on this machine now,
-   ``sustainable_rate_hz`` = 1000 / the median of transform_ms + publish_ms over the
-   probe's clouds (the node's ``cloud_ms_median``), as bench globalizer's overload run
-   derives it (a flat-out probe does not work: the node then globalizes
-   nothing, see docs/reliability.md);
+1. **probe** (:func:`ramp_probe`): ``--probe-clouds`` (30) clouds at ``--probe-hz`` (10),
+   then at twice that rate, and so on while the node delivers every cloud with a bounded
+   latency; ``sustainable_rate_hz`` is the last rate it kept up with, end to end on this
+   machine now (within a factor 2 below the true one; ``--sustainable-hz`` skips it);
 2. **soak**: ``--factor`` (2) times that rate for ``--minutes``.  The node's resident memory
    is sampled every ``--sample-s`` s (``/proc/PID/status``: VmRSS, and RssAnon without the
    mapped shared-memory segments).  ``rss_growth_pct`` = median of the last window over
@@ -156,6 +154,44 @@ def sustainable_rate(diagnostics: dict) -> float | None:
     return 1000.0 / per_cloud_ms if per_cloud_ms > 0 else None
 
 
+def ramp_probe(B, n: int, args, tmp: Path, env: dict) -> tuple[float, dict]:
+    """The sustainable rate, measured end to end: short runs of ``--probe-clouds`` clouds at
+    ``--probe-hz``, doubling the rate while every cloud is delivered and the median latency
+    stays within 4x the first step's (or 100 ms, whichever is more); the last such rate.
+
+    The node's own time per cloud (``cloud_ms_median``) leaves out the receive and the
+    publisher's and subscriber's share of the cores: on 2 cores it gave 194 Hz where 53 Hz
+    was delivered, and a soak at twice that stalled.  A flat-out probe does not work
+    either (the node then globalizes nothing), hence the ramp."""
+    steps: list[dict] = []
+    rate, good = float(args.probe_hz), None
+    base_ms = None
+    for _ in range(8):
+        print(f'bench soak: probe {args.probe_clouds} clouds of {n} points at {rate:.0f} Hz',
+              file=sys.stderr)
+        res = B._dds_run('globalizer', _run_args(n, rate, args.probe_clouds, 60.0),
+                         tmp / f'probe_{len(steps)}', env)
+        recv = np.asarray(res['receive_ns'], dtype=np.int64)
+        lat_ms = float(np.median(np.asarray(res['latency_ns'], dtype=np.float64)) / 1e6) \
+            if recv.size else None
+        sent = res['published']
+        ok = bool(sent and recv.size >= sent and lat_ms is not None)
+        if ok and base_ms is None:
+            base_ms = lat_ms
+        if ok and base_ms is not None and lat_ms > max(4 * base_ms, 100.0):
+            ok = False
+        steps.append({'rate_hz': rate, 'sent': sent, 'delivered': int(recv.size),
+                      'latency_ms_p50': lat_ms, 'kept_up': ok,
+                      'node_cloud_ms_median': res['diagnostics'].get('cloud_ms_median')})
+        if not ok:
+            break
+        good, rate = rate, rate * 2
+    if good is None:
+        raise SoakError(f'bench soak: the node did not keep up even at {args.probe_hz} Hz: '
+                        f'{steps[-1]}; a lower --probe-hz or fewer --points')
+    return good, {'steps': steps}
+
+
 def run(args) -> dict:
     from lsmetro_ros.bench import globalizer as B
 
@@ -172,18 +208,7 @@ def run(args) -> dict:
         if args.sustainable_hz:
             rate0, probe = float(args.sustainable_hz), {'given': True}
         else:
-            print(f'bench soak: probe, {args.probe_clouds} clouds of {n} points at '
-                  f'{args.probe_hz} Hz', file=sys.stderr)
-            res = B._dds_run('globalizer', _run_args(n, args.probe_hz, args.probe_clouds,
-                                                     60.0), Path(d), env)
-            rate0 = sustainable_rate(res['diagnostics'])
-            probe = {'sent': res['published'], 'delivered': len(res['receive_ns']),
-                     'transform_ms': res['diagnostics'].get('transform_ms'),
-                     'publish_ms': res['diagnostics'].get('publish_ms'),
-                     'cloud_ms_median': res['diagnostics'].get('cloud_ms_median'),
-                     'cloud_ms_samples': res['diagnostics'].get('cloud_ms_samples')}
-            if rate0 is None:
-                raise SoakError(f'bench soak: the probe delivered too few clouds: {probe}')
+            rate0, probe = ramp_probe(B, n, args, Path(d), env)
         out['sustainable_rate_hz'] = rate0
         out['probe'] = probe
         target = float(args.factor) * rate0

@@ -445,7 +445,9 @@ def _wait_for_pipeline(n_clouds: int, *, start_ns: int, timeout_s: float, log) -
             g = seen.get('globalizer', {})
             f = seen.get('feature_node', {})
             published = int(g.get('published', 0))
-            dropped = sum(int(v) for k, v in g.items() if k.startswith('dropped_'))
+            # clouds only: the poses' drops (dropped_pose_*) are not clouds
+            dropped = sum(int(v) for k, v in g.items()
+                          if k.startswith('dropped_') and not k.startswith('dropped_pose_'))
             processed = int(f.get('clouds', 0))
             state = (published, dropped, processed)
             now = time.monotonic()

@@ -97,6 +97,10 @@ PARAMS = {
                           'this long (wall s)', '(0, 600]'),
 }
 _PRECISION = {'float64': 'f8', 'float32': 'f4'}
+#: wall seconds by which /clock may trail the poses in sim time (see GlobalizerNode._now_ns)
+CLOCK_LAG_ALLOWANCE_S = 0.5
+#: sim-time rate above which the extrapolation stops trusting /clock's pace
+CLOCK_RATE_MAX = 1000.0
 #: keep-last depth of the /scanner/info subscription
 INFO_DEPTH = 10000
 
@@ -147,6 +151,8 @@ class GlobalizerNode(Node):
         self.diag.counters = self.core.counters     # the core's counters, published as is
         self._t_start = time.monotonic()
         self._last_clock_wall: float | None = None   # wall time of the last /clock
+        self._clock_rate = 1.0     # sim seconds per wall second, from /clock (EWMA)
+        self._clock_rate_seen = False
         self._health_samples: deque = deque()      # (wall s, published, cloud drops)
         self._reload_problem = ''
         self._last_log = 0.0
@@ -280,13 +286,30 @@ class GlobalizerNode(Node):
             return
 
     def _on_clock(self, msg) -> None:
-        self._last_clock_wall = time.monotonic()
-        self.core.observe_clock(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+        now_wall, t_ns = time.monotonic(), msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        last_ns, last_wall = self.core.clock_ns, self._last_clock_wall
+        if last_ns is not None and last_wall is not None and t_ns > last_ns and \
+                now_wall - last_wall > 1e-3:
+            rate = (t_ns - last_ns) / 1e9 / (now_wall - last_wall)
+            prev = self._clock_rate if self._clock_rate_seen else rate   # first: as measured
+            self._clock_rate = min(0.8 * prev + 0.2 * rate, CLOCK_RATE_MAX)
+            self._clock_rate_seen = True
+        self._last_clock_wall = now_wall
+        self.core.observe_clock(t_ns)
 
     def _now_ns(self) -> int | None:
-        """The node's clock for the pose-lead check; None in sim time before any /clock."""
+        """The node's clock for the pose-lead check; None in sim time before any /clock.
+
+        In sim time the newest /clock is extrapolated at its observed rate, plus
+        :data:`CLOCK_LAG_ALLOWANCE_S` of wall time: /clock messages queue behind the poses
+        in the executor, so at a sim rate of 50 a valid pose was 1.6 s "ahead" of the last
+        /clock received (the demo lost a cloud to the pose gap that left).  A pose far
+        ahead (the hour of the issue) is still refused."""
         if self._sim_time:
-            return self.core.clock_ns
+            if self.core.clock_ns is None or self._last_clock_wall is None:
+                return self.core.clock_ns
+            ahead_s = time.monotonic() - self._last_clock_wall + CLOCK_LAG_ALLOWANCE_S
+            return self.core.clock_ns + int(self._clock_rate * ahead_s * 1e9)
         return self.get_clock().now().nanoseconds
 
     def _on_pose(self, raw: bytes) -> None:

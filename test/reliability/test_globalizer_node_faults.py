@@ -123,6 +123,29 @@ def test_pending_cloud_expires_without_clock(node_rig):
     assert rig.spin(3, until=lambda: rig.g.core.counters.get('dropped_no_pose', 0) == 1)
 
 
+def test_a_pose_ahead_of_a_lagging_fast_clock_is_not_future(node_rig):
+    """At a sim rate of ~50 the last /clock received trails valid poses by a second or two
+    (the demo lost a cloud to that): the lead check extrapolates the clock at its rate and
+    allows 0.5 s of wall lag; an hour ahead is still refused."""
+    from lsmetro_ros.io.messages import pose_to_msg
+
+    rig = node_rig()
+    for k in range(4):                       # 1 s of sim time every 20 ms of wall time
+        rig.clock.publish(_clock(100.0 + k))
+        assert rig.spin(3, until=lambda k=k: rig.g.core.clock_ns == (100 + k) * NS)
+        time.sleep(0.02)
+    assert rig.g._clock_rate > 5, rig.g._clock_rate
+    for t in (103.0, 103.8, 104.6):          # up to 1.6 s ahead of the last /clock
+        rig.pose.publish(pose_to_msg(np.eye(4), np.eye(6) * 1e-10, frame_id='tracker_1',
+                                     stamp_ns=int(t * NS)))
+    assert rig.spin(3, until=lambda: len(rig.g.core.poses) == 3)
+    c = rig.g.core.counters
+    assert c.get('dropped_pose_future', 0) == 0
+    rig.pose.publish(pose_to_msg(np.eye(4), np.eye(6) * 1e-10, frame_id='tracker_1',
+                                 stamp_ns=3700 * NS))          # an hour ahead
+    assert rig.spin(3, until=lambda: c.get('dropped_pose_future', 0) == 1)
+
+
 def test_clock_jump_back_resets_and_future_pose_is_rejected(node_rig):
     from lsmetro_ros.io.messages import pose_to_msg
 

@@ -1,8 +1,9 @@
 """``lsmetro bench soak``: the JSON's fields and sane values on a 12 s run, and its arithmetic.
 
 The smoke run gives the sustainable rate (``--sustainable-hz``) to skip the probe run and
-stay short; the slow test runs the probe as the real soak does.
+stay short; the slow test runs the ramp probe as the real soak does.
 """
+import itertools
 import json
 import math
 import os
@@ -67,7 +68,11 @@ def test_soak_smoke():
 def test_soak_smoke_with_probe():
     out = _soak('--probe-clouds', '20')
     _check(out)
-    assert out['probe']['delivered'] >= 10 and out['memcpy_GBps'] > 0.05
+    steps = out['probe']['steps']
+    assert steps[0]['kept_up'] and out['memcpy_GBps'] > 0.05
+    # the ramp doubles while the node keeps up and takes the last rate it kept up with
+    assert out['sustainable_rate_hz'] == max(s['rate_hz'] for s in steps if s['kept_up'])
+    assert all(b['rate_hz'] == 2 * a['rate_hz'] for a, b in itertools.pairwise(steps))
 
 
 def test_rss_growth_windows():
