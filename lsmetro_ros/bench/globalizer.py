@@ -285,6 +285,7 @@ def _dds_run(kind: str, args, tmp: Path, env: dict, watch=None, *, rate: float |
     full_env = {**os.environ, **env}
     if env.get('LSMETRO_DDS_PROFILE') == 'none' and 'FASTDDS_DEFAULT_PROFILES_FILE' not in env:
         full_env.pop('FASTDDS_DEFAULT_PROFILES_FILE', None)
+    Path(f'{result}.ready').unlink(missing_ok=True)     # a previous run's signal
     procs = []
     try:
         procs.append(subprocess.Popen(mid, env=full_env, stdout=subprocess.DEVNULL,
@@ -292,7 +293,8 @@ def _dds_run(kind: str, args, tmp: Path, env: dict, watch=None, *, rate: float |
                                       else subprocess.DEVNULL))
         procs.append(subprocess.Popen(me + ['--role', 'sub', '--result', str(result)] + common,
                                       env=full_env, stderr=subprocess.PIPE))
-        pub = subprocess.Popen(me + ['--role', 'pub'] + common, env=full_env,
+        pub = subprocess.Popen(me + ['--role', 'pub', '--ready', f'{result}.ready'] + common,
+                               env=full_env,
                                stderr=subprocess.PIPE)
         procs.append(pub)
         if watch is not None:
@@ -467,6 +469,11 @@ def _pub_main(a) -> int:
                 and all(p.get_subscription_count() >= 1 for p in side)
                 and node.count_publishers(a.topic) >= 1 and node.count_subscribers(a.topic) >= 1):
             rclpy.spin_once(node, timeout_sec=0.05)
+        # and for the final subscriber's own side of the match (its file): on a loaded
+        # machine the loopback discovery can match the far end seconds later, and the first
+        # clouds (volatile) were gone before it did (2-6 of 6 in the suite under -n 2)
+        while a.ready and not Path(a.ready).exists() and time.monotonic() < t_end:
+            time.sleep(0.05)
         time.sleep(1.0)
         T = np.eye(4)
         cov = np.eye(6) * 1e-12
@@ -529,9 +536,11 @@ def _sub_main(a) -> int:
         sizes.append(len(raw))
 
     # the package's in-place raw take, as the relay and globalizer nodes use
-    take_in_place(node.create_subscription(PointCloud2, a.topic, on_msg, C.qos_subscriber(10),
-                                           raw=True))
+    sub = node.create_subscription(PointCloud2, a.topic, on_msg, C.qos_subscriber(10),
+                                   raw=True)
+    take_in_place(sub)
     diag = {}
+    ready = Path(a.result + '.ready') if a.result else None
 
     def on_diag(msg):
         for st in msg.status:
@@ -547,6 +556,8 @@ def _sub_main(a) -> int:
     try:
         while time.monotonic() < min(deadline, idle_end) and len(recv) < a.clouds:
             ex.spin_once(timeout_sec=0.1)
+            if ready is not None and not ready.exists() and sub.get_publisher_count() >= 1:
+                ready.write_text('matched')   # the publisher waits for this (--ready)
             if len(recv) != last:     # after the first cloud, stop 5 s after the last one
                 last = len(recv)
                 idle_end = time.monotonic() + a.idle + 2.0 / a.rate
@@ -588,6 +599,7 @@ if __name__ == '__main__':
     ap.add_argument('--threads', type=int, default=None)
     ap.add_argument('--timeout', type=float, default=120.0)
     ap.add_argument('--result')
+    ap.add_argument('--ready', help='pub: wait for this file (the subscriber matched)')
     ap.add_argument('--linger', type=float, default=1.5)
     ap.add_argument('--idle', type=float, default=5.0)
     ns = ap.parse_args()
