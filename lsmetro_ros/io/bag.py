@@ -395,6 +395,19 @@ def _parse(cls, body: bytes, *args):
     return cls.read(ReadDataStream(io.BytesIO(body)), *args)
 
 
+def _add_definition(c: _McapContents, op: int, body: bytes) -> None:
+    """A Schema (op 3) or Channel (op 4) record into ``c``: the summary and the record scan
+    read them alike."""
+    from mcap.records import Channel, Schema
+
+    if op == 3:
+        s = _parse(Schema, body)
+        c.schemas[s.id] = s
+    else:
+        ch = _parse(Channel, body)
+        c.channels[ch.id] = ch
+
+
 def _decode_chunk(path: Path, ref: _ChunkRef, body: bytes) -> tuple[list, bool, Any]:
     """(records, has a CRC, the Chunk) of a chunk record's body, after its CRC check;
     :class:`ChunkDamaged` naming the chunk when the bytes are not what was written."""
@@ -444,7 +457,7 @@ def _decode_chunk(path: Path, ref: _ChunkRef, body: bytes) -> tuple[list, bool, 
 
 def _read_summary(f, path: Path, size: int) -> tuple[_McapContents | None, str | None]:
     """The contents from a complete file's summary, or (None, why there is no usable one)."""
-    from mcap.records import Channel, ChunkIndex, Schema, Statistics
+    from mcap.records import ChunkIndex, Statistics
 
     if size < 8 + _FOOTER_LEN + 8:
         return None, None
@@ -473,12 +486,8 @@ def _read_summary(f, path: Path, size: int) -> tuple[_McapContents | None, str |
         while pos < len(data):
             op, ln = struct.unpack_from('<BQ', data, pos)
             body = data[pos + 9:pos + 9 + ln]
-            if op == 3:
-                s = _parse(Schema, body)
-                c.schemas[s.id] = s
-            elif op == 4:
-                ch = _parse(Channel, body)
-                c.channels[ch.id] = ch
+            if op in (3, 4):
+                _add_definition(c, op, body)
             elif op == 11:
                 stats = _parse(Statistics, body)
             elif op == 8:
@@ -542,12 +551,8 @@ def _scan_records(f, path: Path, size: int, *, note: str | None, skip_bad: bool
             data_end = True
             break
         crc = zlib.crc32(body, zlib.crc32(hdr, crc))
-        if op == 3:
-            s = _parse(Schema, body)
-            c.schemas[s.id] = s
-        elif op == 4:
-            ch = _parse(Channel, body)
-            c.channels[ch.id] = ch
+        if op in (3, 4):
+            _add_definition(c, op, body)
         elif op == 5:
             m = _parse(Message, body, ln)
             c.loose.append(m)
